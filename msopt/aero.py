@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AeroData", "Structure", "Problem"]
+__all__ = ["AeroData", "Structure", "Problem", "rigid_body_modes"]
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -63,12 +63,18 @@ class AeroData:
         Names of the rows and columns (default ``"s1", ..., "c1", ..., "g1"``).
     units : str, optional
         Unit system of the data, e.g. ``"in,lbf,s"`` or ``"SI"``.
+    rigid_modes : sequence of int, optional
+        Indices of the structural columns that are rigid-body modes (zero
+        stiffness), sorted. Their columns obey rigid-body kinematics at k -> 0
+        (:mod:`msopt.rigid`), which the fits keep by default. A
+        :class:`Problem` fills this from its structure when it is not given.
 
     Raises
     ------
     ValueError
         Non-finite values, unsorted, duplicated or negative ``k``, shapes that
-        disagree with ``k`` or the partition, ``b <= 0``.
+        disagree with ``k`` or the partition, ``b <= 0``, rigid-mode indices
+        outside the structural columns or repeated.
 
     Examples
     --------
@@ -90,6 +96,7 @@ class AeroData:
     row_labels: tuple[str, ...] | None = None
     col_labels: tuple[str, ...] | None = None
     units: str = ""
+    rigid_modes: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         k = np.asarray(self.k, dtype=float)
@@ -169,6 +176,7 @@ class AeroData:
                 + tuple(f"g{i + 1}" for i in range(n_g))
             )
         rl, cl = tuple(str(x) for x in rl), tuple(str(x) for x in cl)
+        rigid = _mode_indices("rigid_modes", self.rigid_modes, n_s)
         if len(rl) != n_rows:
             raise ValueError(f"row_labels has {len(rl)} entries, Q has {n_rows} rows")
         if len(cl) != n_cols:
@@ -185,6 +193,7 @@ class AeroData:
             ("row_labels", rl),
             ("col_labels", cl),
             ("units", str(self.units)),
+            ("rigid_modes", rigid),
         ):
             object.__setattr__(self, name, val)
 
@@ -212,6 +221,11 @@ class AeroData:
     def control_columns(self) -> np.ndarray:
         """Indices of the control-surface columns."""
         return np.arange(self.n_s, self.n_s + self.n_c)
+
+    @property
+    def elastic_modes(self) -> tuple[int, ...]:
+        """Indices of the structural modes that are not rigid-body modes."""
+        return tuple(i for i in range(self.n_s) if i not in self.rigid_modes)
 
     def k_index(self, value: float, *, name: str = "k", rtol: float = 1e-9) -> int:
         """Index of a tabulated reduced frequency.
@@ -249,11 +263,65 @@ class AeroData:
             f: getattr(self, f)
             for f in (
                 "k", "Q", "b", "mach", "n_s", "n_c", "n_g", "n_h",
-                "row_labels", "col_labels", "units",
+                "row_labels", "col_labels", "units", "rigid_modes",
             )
         }
         fields.update(changes)
         return AeroData(**fields)
+
+
+def _mode_indices(name: str, value, n_s: int) -> tuple[int, ...]:
+    """Validated, sorted tuple of structural-mode indices."""
+    raw = list(np.atleast_1d(np.asarray(value, dtype=object)).ravel())
+    if any(isinstance(i, bool) or not isinstance(i, int | np.integer) for i in raw):
+        raise TypeError(f"{name} must be integer mode indices, got {value!r}")
+    idx = [int(i) for i in raw]
+    bad = [i for i in idx if not 0 <= i < n_s]
+    if bad:
+        raise ValueError(f"{name} = {idx}: index {bad[0]} is outside the structural "
+                         f"modes 0..{n_s - 1}")
+    if len(set(idx)) != len(idx):
+        raise ValueError(f"{name} = {idx} has a repeated index")
+    return tuple(sorted(idx))
+
+
+def rigid_body_modes(K: np.ndarray, M: np.ndarray | None = None, *,
+                     rtol: float = 1e-6) -> tuple[int, ...]:
+    """Generalized coordinates with (numerically) zero stiffness: the rigid-body modes.
+
+    Coordinate ``i`` is a rigid-body mode when its row and column of ``K`` are zero
+    to ``rtol`` times the largest diagonal stiffness (with ``M``, the stiffness
+    ``K_ii / M_ii``, i.e. a frequency below ``sqrt(rtol)`` times the highest one:
+    Nastran's rigid-body "frequencies" of 1e-3 Hz against 10 Hz elastic modes
+    qualify).
+
+    Raises
+    ------
+    ValueError
+        ``K`` has more zero-stiffness directions than zero-stiffness coordinates
+        (a rigid-body motion that mixes coordinates): the rigid-body modes must be
+        generalized coordinates of their own.
+    """
+    K = np.asarray(K, dtype=float)
+    n = K.shape[0]
+    m = np.ones(n) if M is None else np.abs(np.diag(np.asarray(M, dtype=float)))
+    m = np.where(m > 0, m, 1.0)
+    kn = K / np.sqrt(m[:, None] * m[None, :])
+    scale = float(np.abs(np.diag(kn)).max()) if n else 0.0
+    if scale == 0.0:
+        return tuple(range(n))
+    tol = rtol * scale
+    rigid = tuple(i for i in range(n)
+                  if np.abs(kn[i]).max() <= tol and np.abs(kn[:, i]).max() <= tol)
+    w = np.linalg.eigvalsh(0.5 * (kn + kn.T))
+    n_zero = int(np.sum(np.abs(w) <= tol))
+    if n_zero > len(rigid):
+        raise ValueError(
+            f"K has {n_zero} zero-stiffness directions but only {len(rigid)} "
+            f"zero-stiffness coordinates {list(rigid)}: a rigid-body motion mixes "
+            f"generalized coordinates; give the rigid-body modes as coordinates of their own"
+        )
+    return rigid
 
 
 def _square(name: str, a, n: int | None, n2: int | None = None) -> np.ndarray | None:
@@ -318,6 +386,11 @@ class Structure:
         """Number of structural modes."""
         return self.M.shape[0]
 
+    @property
+    def rigid_modes(self) -> tuple[int, ...]:
+        """Coordinates with zero stiffness (:func:`rigid_body_modes`)."""
+        return rigid_body_modes(self.K, self.M)
+
 
 @dataclass(frozen=True)
 class Problem:
@@ -352,6 +425,16 @@ class Problem:
                 f"structure has {self.structure.n_s} modes but the aerodynamic table has "
                 f"n_s = {self.aero.n_s}"
             )
+        if self.structure is not None:
+            found = self.structure.rigid_modes
+            declared = self.aero.rigid_modes
+            if not declared and found:
+                object.__setattr__(self, "aero", self.aero.replace(rigid_modes=found))
+            elif declared and tuple(declared) != tuple(found):
+                raise ValueError(
+                    f"the table declares rigid_modes = {list(declared)} but the structure's "
+                    f"zero-stiffness modes are {list(found)}"
+                )
         if self.structure is not None and self.aero.n_c:
             msc = self.structure.Msc
             if msc is not None and msc.shape[1] != self.aero.n_c:

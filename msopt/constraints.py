@@ -13,6 +13,14 @@ may carry up to three equality constraints on its coefficients ``a = (A0, A1, A2
 * ``kg``: the imaginary part matches at a tabulated ``k_g != 0`` (Eq. 22, eliminates A1);
 * ``a2_zero``: ``A2 = 0`` (no aerodynamic mass; the default for gust columns).
 
+On the rigid-body columns of a free-free model (``AeroData.rigid_modes``) the k = 0
+match and the imaginary-part match are, by default (``rigid_body=True``), the two
+limits at k -> 0 that keep the flight-dynamics zero roots exact: ``A0 = Q(0)`` and
+the slope ``dQ~/d(ik) = A1 - D R^-1 E = Q'(0)`` (the paper's advice, a small k_g
+on rigid-body columns, taken to its limit), both with the kinematically consistent
+values of :func:`msopt.rigid.rigid_kinematics`, so that a table without a k = 0
+point needs no k = 0 match on those columns either.
+
 Following the paper (text after Eq. 30), ``A2 = 0`` *replaces* the real-part match at
 ``k_f``: a term that ends up with ``k0``, ``kf`` and ``a2_zero`` keeps ``k0`` and
 ``a2_zero`` and drops ``kf``; :meth:`ConstraintTable.describe` lists what is in force.
@@ -30,7 +38,13 @@ import numpy as np
 
 from .aero import AeroData
 
-__all__ = ["INHERIT", "TermSpec", "Constraints", "ConstraintTable"]
+__all__ = ["INHERIT", "TermSpec", "Constraints", "ConstraintTable", "K0_TOL"]
+
+K0_TOL = 1e-3
+"""Default ``k0_tol``: a lowest tabulated k up to 1e-3 is the k = 0 point. At such k
+the forces are quasi-steady: ``Re Q(k) - Re Q(0)`` is of order ``k^2 ln k``, about
+1e-5 of ``Q``, below any fit error (panel codes such as Nastran are commonly run
+with k = 0.001 or 1e-6 instead of 0)."""
 
 
 class _Inherit:
@@ -118,10 +132,16 @@ class Constraints:
     gust_a2_zero : bool
         Constrain ``A2 = 0`` on the gust columns (default True, as in the paper).
     k0_tol : float
-        A first tabulated k with ``0 < k[0] <= k0_tol`` (Nastran writes 1e-6) is
-        accepted as the k = 0 point; the constraint is then the exact real-part
-        match at that k (which equals Eq. 21 to O(k[0]^2)). Default 0: only an
-        exact zero is accepted.
+        A first tabulated k with ``0 < k[0] <= k0_tol`` (Nastran writes 1e-6 or
+        1e-3) is accepted as the k = 0 point; the constraint is then the exact
+        real-part match at that k (which equals Eq. 21 to O(k[0]^2 ln k[0])).
+        Default :data:`K0_TOL` (1e-3); 0 accepts only an exact zero.
+        :meth:`ConstraintTable.describe` says which point is used.
+    rigid_body : bool
+        On the rigid-body columns (``AeroData.rigid_modes``), match ``A0`` and the
+        slope at k = 0 to the kinematically consistent limits instead of the k = 0
+        point and ``kg`` (default True; see the module docstring). A column or
+        term spec with an explicit ``kg`` uses that match instead of the slope.
     columns : mapping int -> TermSpec
         Per-column overrides.
     terms : mapping (int, int) -> TermSpec
@@ -140,7 +160,8 @@ class Constraints:
     kg: float | None = None
     a2_zero: bool = False
     gust_a2_zero: bool = True
-    k0_tol: float = 0.0
+    k0_tol: float = K0_TOL
+    rigid_body: bool = True
     columns: tuple = field(default=())
     terms: tuple = field(default=())
 
@@ -173,14 +194,21 @@ class Constraints:
         kf = np.full((n_r, n_c), np.nan)
         kg = np.full((n_r, n_c), np.nan)
         a2 = np.full((n_r, n_c), bool(self.a2_zero))
+        slope = np.zeros((n_r, n_c), dtype=bool)
+        rigid = np.zeros((n_r, n_c), dtype=bool)
         if self.kf is not None:
             kf[:] = self.kf
         if self.kg is not None:
             kg[:] = self.kg
-        # level: 0 global, 1 gust default, 2 column, 3 term; A2 = 0 replaces an
-        # inherited kf (paper, text after Eq. 30).
+        # level: 0 global, 1 gust and rigid-body defaults, 2 column, 3 term; A2 = 0
+        # replaces an inherited kf (paper, text after Eq. 30).
         if self.gust_a2_zero and data.n_g:
             a2[:, data.gust_columns] = True
+        if self.rigid_body and data.rigid_modes:
+            rc = list(data.rigid_modes)
+            rigid[:, rc] = True
+            slope[:, rc] = True
+            kg[:, rc] = np.nan
 
         def apply(sel, spec: TermSpec):
             if spec.k0 is not INHERIT:
@@ -189,6 +217,7 @@ class Constraints:
                 kf[sel] = np.nan if spec.kf is None else float(spec.kf)
             if spec.kg is not INHERIT:
                 kg[sel] = np.nan if spec.kg is None else float(spec.kg)
+                slope[sel] = False
             if spec.a2_zero is not INHERIT:
                 a2[sel] = bool(spec.a2_zero)
 
@@ -207,11 +236,12 @@ class Constraints:
         k0_index = -1
         if data.k[0] == 0.0 or (self.k0_tol > 0 and data.k[0] <= self.k0_tol):
             k0_index = 0
-        if k0.any() and k0_index < 0:
+        data_k0 = k0 & ~rigid
+        if data_k0.any() and k0_index < 0:
             raise ValueError(
                 f"k0 (match at k = 0) requested but the table has no k = 0 point: k[0] = "
-                f"{data.k[0]!r}; tabulate k = 0, pass k0_tol >= {data.k[0]!r} to accept "
-                f"k[0] as the k = 0 point, or set k0=False"
+                f"{data.k[0]!r} > k0_tol = {self.k0_tol!r}; tabulate k = 0, pass k0_tol >= "
+                f"{data.k[0]!r} to accept k[0] as the k = 0 point, or set k0=False"
             )
 
         def to_index(name, vals):
@@ -230,8 +260,29 @@ class Constraints:
         kg_idx = to_index("kg", kg)
         # A2 = 0 replaces the k_f match where the real part would be over-constrained
         kf_idx[a2 & k0 & (kf_idx >= 0)] = -1
+        a0_t = np.full((n_r, n_c), np.nan)
+        s_t = np.full((n_r, n_c), np.nan)
+        kin = None
+        if rigid.any():
+            from .rigid import rigid_kinematics
+
+            kin = rigid_kinematics(data)
+            rc = list(data.rigid_modes)
+            a0_t[:, rc] = np.where(k0[:, rc] & rigid[:, rc], kin.Q0, np.nan)
+            s_t[:, rc] = np.where(slope[:, rc], kin.slope, np.nan)
+            if max(kin.change_Q0, kin.change_slope) > 0.05:
+                import warnings
+
+                warnings.warn(
+                    f"the rigid-body columns {rc} do not follow rigid-body kinematics at "
+                    f"k -> 0: the consistent limits differ from the table's by "
+                    f"{100 * kin.change_Q0:.1f} % (Q(0)) and {100 * kin.change_slope:.1f} % "
+                    f"(slope). Hint: check rigid_modes and the low-k part of the table, or "
+                    f"pass rigid_body=False", RuntimeWarning, stacklevel=2)
         return ConstraintTable(
-            k=data.k, k0_index=k0_index, k0=k0, kf_index=kf_idx, kg_index=kg_idx, a2_zero=a2
+            k=data.k, k0_index=k0_index, k0=k0, kf_index=kf_idx, kg_index=kg_idx, a2_zero=a2,
+            a0_target=a0_t, slope_target=s_t,
+            rigid_change=None if kin is None else (kin.change_Q0, kin.change_slope),
         )
 
 
@@ -246,9 +297,19 @@ class ConstraintTable:
     k0_index : int
         Index of the k = 0 point, -1 if none.
     k0 : ndarray of bool, shape (n_rows, n_cols)
+        Real part matched at k = 0: at the k = 0 point, or where ``a0_target`` is
+        set, ``A0 = a0_target``.
     kf_index, kg_index : ndarray of int, shape (n_rows, n_cols)
         Index into ``k`` of the match point, -1 where there is none.
     a2_zero : ndarray of bool, shape (n_rows, n_cols)
+    a0_target : ndarray, shape (n_rows, n_cols)
+        ``Re Q(0)`` that ``A0`` must equal (rigid-body columns), NaN elsewhere.
+    slope_target : ndarray, shape (n_rows, n_cols)
+        Slope ``dQ~/d(ik)`` at k = 0 that ``A1 - D R^-1 E`` must equal (rigid-body
+        columns), NaN elsewhere.
+    rigid_change : (float, float) or None
+        Relative change of the rigid-body limits from the table's estimates
+        (:class:`msopt.rigid.RigidKinematics`), or None without rigid-body targets.
     """
 
     k: np.ndarray
@@ -257,13 +318,19 @@ class ConstraintTable:
     kf_index: np.ndarray
     kg_index: np.ndarray
     a2_zero: np.ndarray
+    a0_target: np.ndarray | None = None
+    slope_target: np.ndarray | None = None
+    rigid_change: tuple | None = None
 
     def __post_init__(self) -> None:
         shape = self.k0.shape
-        for name in ("kf_index", "kg_index", "a2_zero"):
+        for name in ("a0_target", "slope_target"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(shape, np.nan))
+        for name in ("kf_index", "kg_index", "a2_zero", "a0_target", "slope_target"):
             if getattr(self, name).shape != shape:
                 raise ValueError(f"{name} has shape {getattr(self, name).shape}, expected {shape}")
-        if self.k0.any() and self.k0_index < 0:
+        if (self.k0 & np.isnan(self.a0_target)).any() and self.k0_index < 0:
             raise ValueError("k0 constraints need k0_index >= 0")
 
     @property
@@ -271,47 +338,76 @@ class ConstraintTable:
         """(n_rows, n_cols)."""
         return self.k0.shape
 
+    @property
+    def a0_set(self) -> np.ndarray:
+        """Terms whose ``A0`` is matched to ``a0_target`` (bool, (n_rows, n_cols))."""
+        return self.k0 & ~np.isnan(self.a0_target)
+
+    @property
+    def slope_set(self) -> np.ndarray:
+        """Terms whose slope at k = 0 is matched to ``slope_target``."""
+        return ~np.isnan(self.slope_target)
+
     def signature(self) -> np.ndarray:
         """Integer code per term; terms with equal codes share one constraint structure."""
         n_k = self.k.size + 1
         return (
             self.k0.astype(int)
             + 2 * self.a2_zero.astype(int)
-            + 4 * (self.kf_index + 1)
-            + 4 * n_k * (self.kg_index + 1)
+            + 4 * self.a0_set.astype(int)
+            + 8 * self.slope_set.astype(int)
+            + 16 * (self.kf_index + 1)
+            + 16 * n_k * (self.kg_index + 1)
         )
 
     def rows(self, i: int, j: int) -> list[tuple[str, int]]:
         """Constraints of term (i, j) as ``(kind, k_index)`` with kind in
-        ``"re"`` (real-part match), ``"im"`` (imaginary-part match), ``"a2"`` (A2 = 0)."""
+        ``"re"`` (real-part match), ``"im"`` (imaginary-part match), ``"a2"`` (A2 = 0),
+        ``"a0"`` (``A0 = a0_target``) and ``"slope"`` (slope at k = 0 equal to
+        ``slope_target``); the last three have index -1."""
         out = []
         if self.k0[i, j]:
-            out.append(("re", self.k0_index))
+            out.append(("a0", -1) if self.a0_set[i, j] else ("re", self.k0_index))
         if self.kf_index[i, j] >= 0:
             out.append(("re", int(self.kf_index[i, j])))
         if self.a2_zero[i, j]:
             out.append(("a2", -1))
         if self.kg_index[i, j] >= 0:
             out.append(("im", int(self.kg_index[i, j])))
+        if self.slope_set[i, j]:
+            out.append(("slope", -1))
         return out
 
     def count(self) -> int:
         """Total number of scalar equality constraints."""
         return int(
             self.k0.sum() + (self.kf_index >= 0).sum() + (self.kg_index >= 0).sum()
-            + self.a2_zero.sum()
+            + self.a2_zero.sum() + self.slope_set.sum()
         )
 
     def describe(self) -> str:
-        """Human-readable summary of the distinct constraint sets and their terms."""
+        """Human-readable summary: the k = 0 point, then the distinct constraint sets
+        and their terms."""
         sig = self.signature()
         lines = []
+        if self.k0_index >= 0:
+            k0 = self.k[self.k0_index]
+            lines.append("k = 0 point: tabulated" if k0 == 0.0 else
+                         f"k = 0 point: k[0] = {k0:g} (quasi-steady, within k0_tol)")
+        if self.rigid_change is not None:
+            lines.append(f"rigid-body columns: A0 and slope at k = 0 from rigid-body "
+                         f"kinematics (changed from the table's limits by "
+                         f"{self.rigid_change[0]:.1e}, {self.rigid_change[1]:.1e})")
         for code in np.unique(sig):
             i, j = np.argwhere(sig == code)[0]
             parts = []
             for kind, idx in self.rows(i, j):
                 if kind == "a2":
                     parts.append("A2=0")
+                elif kind == "a0":
+                    parts.append("A0=Q(0)")
+                elif kind == "slope":
+                    parts.append("slope@k=0")
                 elif kind == "re":
                     parts.append(f"Re@k={self.k[idx]:g}")
                 else:
@@ -321,18 +417,24 @@ class ConstraintTable:
 
     def as_arrays(self) -> dict[str, np.ndarray]:
         """Arrays for saving (see :meth:`from_arrays`)."""
-        return {
+        out = {
             "k": np.asarray(self.k),
             "k0_index": np.asarray(self.k0_index),
             "k0": self.k0,
             "kf_index": self.kf_index,
             "kg_index": self.kg_index,
             "a2_zero": self.a2_zero,
+            "a0_target": self.a0_target,
+            "slope_target": self.slope_target,
         }
+        if self.rigid_change is not None:
+            out["rigid_change"] = np.asarray(self.rigid_change, dtype=float)
+        return out
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> ConstraintTable:
         """Inverse of :meth:`as_arrays`."""
+        rc = arrays.get("rigid_change")
         return cls(
             k=np.asarray(arrays["k"], dtype=float),
             k0_index=int(arrays["k0_index"]),
@@ -340,4 +442,9 @@ class ConstraintTable:
             kf_index=np.asarray(arrays["kf_index"], dtype=int),
             kg_index=np.asarray(arrays["kg_index"], dtype=int),
             a2_zero=np.asarray(arrays["a2_zero"], dtype=bool),
+            a0_target=(np.asarray(arrays["a0_target"], dtype=float)
+                       if "a0_target" in arrays else None),
+            slope_target=(np.asarray(arrays["slope_target"], dtype=float)
+                          if "slope_target" in arrays else None),
+            rigid_change=None if rc is None else tuple(float(x) for x in rc),
         )

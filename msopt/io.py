@@ -10,6 +10,8 @@ key                       meaning
 ``b`` (required)          reference semichord
 ``mach``                  Mach number
 ``n_s, n_c, n_g, n_h``    partition (default: all columns structural, no hinge rows)
+``rigid_modes``           indices of the rigid-body modes (default: the structure's
+                          zero-stiffness modes)
 ``row_labels``            (n_rows,) strings
 ``col_labels``            (n_cols,) strings
 ``M, B, K``               (n_s, n_s) generalized mass, damping, stiffness
@@ -41,7 +43,8 @@ __all__ = [
 
 NPZ_REQUIRED = ("k", "Q", "b")
 NPZ_OPTIONAL = (
-    "mach", "n_s", "n_c", "n_g", "n_h", "row_labels", "col_labels", "M", "B", "K", "Msc",
+    "mach", "n_s", "n_c", "n_g", "n_h", "rigid_modes", "row_labels", "col_labels", "M", "B",
+    "K", "Msc",
     "Mcc", "rho", "velocities", "units", "name", "description",
 )
 NPZ_KEYS = NPZ_REQUIRED + NPZ_OPTIONAL
@@ -71,6 +74,7 @@ def aero_to_arrays(data: AeroData) -> dict[str, np.ndarray]:
         "row_labels": np.asarray(data.row_labels, dtype=str),
         "col_labels": np.asarray(data.col_labels, dtype=str),
         "units": np.asarray(data.units),
+        "rigid_modes": np.asarray(data.rigid_modes, dtype=int),
     }
 
 
@@ -97,6 +101,12 @@ def aero_from_arrays(arrays: Mapping[str, np.ndarray], *, source: str = "arrays"
     for key in ("row_labels", "col_labels"):
         if key in arrays:
             kw[key] = tuple(str(x) for x in np.atleast_1d(arrays[key]))
+    if "rigid_modes" in arrays:
+        r = np.atleast_1d(np.asarray(arrays["rigid_modes"]))
+        if r.size and not np.issubdtype(r.dtype, np.integer):
+            raise ValueError(f"{source}: key 'rigid_modes' must hold integer mode indices, "
+                             f"got {r!r}")
+        kw["rigid_modes"] = tuple(int(i) for i in r)
     try:
         return AeroData(
             k=np.asarray(arrays["k"]), Q=np.asarray(arrays["Q"]),

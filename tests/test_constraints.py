@@ -58,10 +58,16 @@ def test_zero_kf_rejected():
 
 def test_k0_needs_a_zero_point_and_near_zero_needs_tolerance():
     kn = np.array([1e-6, 0.1, 0.5, 1.0, 2.0])
-    with pytest.raises(ValueError, match=r"no k = 0 point: k\[0\] = 1e-06; .* k0_tol >= 1e-06"):
-        Constraints().resolve(data(kn))
+    with pytest.raises(ValueError, match=r"no k = 0 point: k\[0\] = 1e-06 > k0_tol = 0.0; "
+                                         r".* k0_tol >= 1e-06"):
+        Constraints(k0_tol=0.0).resolve(data(kn))
     t = Constraints(k0_tol=1e-5).resolve(data(kn))
     assert t.k0_index == 0
+    # the default k0_tol (1e-3) accepts a quasi-steady first point, and says so
+    t = Constraints().resolve(data(np.array([1e-3, 0.1, 0.5, 1.0, 2.0])))
+    assert t.k0_index == 0 and "k = 0 point: k[0] = 0.001" in t.describe()
+    with pytest.raises(ValueError, match=r"k\[0\] = 0.002 > k0_tol = 0.001"):
+        Constraints().resolve(data(np.array([2e-3, 0.1, 0.5, 1.0, 2.0])))
     assert Constraints(k0=False).resolve(data(kn)).count() == 3  # only A2 = 0 on the gust column
     with pytest.raises(ValueError, match=r"kf = 1e-06 is the k = 0 point"):
         Constraints(k0_tol=1e-5, kf=1e-6).resolve(data(kn))

@@ -53,8 +53,15 @@ def test_fixed_roots_reach_als_optimum_or_lower(name, m):
 def test_fixed_roots_leave_the_als_plateau_on_ha145b():
     """The ALS sits near eps_t = 0.1539 for thousands of cycles at m = 6; the NLP from
     a 300-cycle warm start (still on the plateau) finds the fixed-root optimum."""
+    from msopt.fit import default_D
+
     p = problems.load("ha145b")
-    res = fit_nlp(p.aero, roots=-np.geomspace(0.05, 1.0, 6), constraints=p.constraints)
+    r6 = -np.geomspace(0.05, 1.0, 6)
+    with pytest.warns(RuntimeWarning, match="max_iter = 300 cycles reached"):
+        ws = fit_als(p.aero, roots=r6, constraints=p.constraints, D0=default_D(10, 6),
+                     max_iter=300, rtol=1e-10)  # the paper's initial D: its basin holds
+        # the optimum below
+    res = fit_nlp(p.aero, roots=r6, constraints=p.constraints, warm_start=ws)
     assert res.success, res.message
     assert res.warm_start_eps > 0.1538
     assert res.eps_total == pytest.approx(HA145B_M6_FIXED, abs=2e-6)
@@ -146,11 +153,18 @@ def test_match_at_tabulated_k_uses_table_and_rejects_duplicates(section):
 
 
 def test_slope_at_zero(section):
+    """Default target: g(0) of g = Im Q/k = g0 + c k^2 ln k + d k^2 through the three
+    lowest non-zero k (msopt.rigid.low_frequency), solved here independently."""
     res = fit_nlp(section, lags=3, extra=[SlopeAtZero(columns=[0])])
     assert res.success
     slope = res.A1 - res.D @ np.diag(1 / res.R) @ res.E
-    k1 = section.k[1]
-    np.testing.assert_allclose(slope[:, 0], section.Q[1, :, 0].imag / k1, atol=1e-9)
+    k = section.k[1:4]
+    g = section.Q[1:4, :, 0].imag / k[:, None]
+    coef = np.linalg.solve(np.column_stack([np.ones(3), k**2 * np.log(k), k**2]), g)
+    np.testing.assert_allclose(slope[:, 0], coef[0], atol=1e-9)
+    res = fit_nlp(section, lags=3, extra=[SlopeAtZero(columns=[0], value=[[-11.0], [1.1]])])
+    slope = res.A1 - res.D @ np.diag(1 / res.R) @ res.E
+    np.testing.assert_allclose(slope[:, 0], [-11.0, 1.1], atol=1e-9)
 
 
 def test_a2_bound(section):
@@ -226,7 +240,8 @@ def test_warm_start_and_callback():
 
 
 @pytest.mark.parametrize("free", [False, True], ids=["fixed-roots", "free-roots"])
-@pytest.mark.parametrize("name", ["typical_section", "typical_section_flap", "ha145b"])
+@pytest.mark.parametrize("name", ["typical_section", "typical_section_flap", "ha145b",
+                                  "fighter"])
 def test_structured_hessian_equals_automatic_differentiation(name, free):
     """The block-assembled Hessian of the Lagrangian (msopt/fit/_hessian.py) equals
     CasADi's AD Hessian at a random point with random multipliers."""

@@ -10,7 +10,8 @@ factor 2,
 * ``D_ip D_iq``: ``sum_j P_ij[p, q] E_pj E_qj``; ``E_pj E_qj``: ``sum_i P_ij[p, q] D_ip D_iq``;
 * ``D_ip E_qj``: ``P_ij[p, q] D_iq E_pj + delta_pq u_ij,p``.
 
-The match constraints add ``lambda_c Phi_{l_c, p}`` to ``D_ip E_pj`` of their term and
+The match constraints add ``lambda_c Phi_{l_c, p}`` to ``D_ip E_pj`` of their term (the
+slope at k = 0 of a rigid-body column: ``-1/r_p``) and
 the gauge ``||D_p||^2 - ||E_p||^2`` adds ``+-2 lambda_p`` on the diagonals. With free
 roots, ``Phi' = dPhi/dr`` and ``Phi''`` add the blocks ``r_p r_q``
 (``sum_t v_p v_q Phi'^T W^2 Phi'`` and ``delta_pq sum_t v_p Phi''^T W^2 e``), ``r_p a``,
@@ -59,7 +60,7 @@ class StructuredHessian(ca.Callback):
                 i, j = lin % n_r, lin // n_r  # column-major linear index
                 ci.append(i)
                 cj.append(j)
-                cl.append(ell if part == "re" else d.n_k + ell)
+                cl.append({"re": ell, "im": d.n_k + ell, "slope": 2 * d.n_k}[part])
                 cg.append(starts[blk] + r)
         self.ci, self.cj = np.array(ci, dtype=int), np.array(cj, dtype=int)
         self.cl, self.cg = np.array(cl, dtype=int), np.array(cg, dtype=int)
@@ -78,6 +79,10 @@ class StructuredHessian(ca.Callback):
         d2 = np.vstack([2 * k**2 * (3 * r**2 - k**2) / den**3,
                         2 * k * r * (3 * k**2 - r**2) / den**3])
         self.Phi1, self.Phi2 = d1, d2
+        # constraint rows: the table rows, then the slope at k = 0 (-1/r and derivatives)
+        self.Phic = np.vstack([self.Phi, -1.0 / r])
+        self.Phi1c = np.vstack([d1, 1.0 / r**2])
+        self.Phi2c = np.vstack([d2, -2.0 / r**3])
         n_r, n_c, m = self.n_r, self.n_c, self.m
         w2, Z, Phi = self.w2, self.Z, self.Phi
         w2Phi = w2[:, :, None] * Phi[None]  # (T, L, m)
@@ -171,8 +176,8 @@ class StructuredHessian(ca.Callback):
         ER[ar, :, ar] += f * np.einsum("ip,ijp->pj", D, u1)
         if self.ci.size:
             lc = lam[self.cg]
-            ph1 = self.Phi1[self.cl]  # (n_con, m)
-            ph2 = self.Phi2[self.cl]
+            ph1 = self.Phi1c[self.cl]  # (n_con, m)
+            ph2 = self.Phi2c[self.cl]
             vc = v[self.ci, self.cj]  # (n_con, m)
             RR[ar, ar] += np.einsum("c,cp,cp->p", lc, ph2, vc)
             pp = ar[None, :]
@@ -247,7 +252,7 @@ class StructuredHessian(ca.Callback):
         DE = f * np.einsum("ijpq,iq,pj->ipqj", P, D, E)
         diag = f * u  # (n_r, n_c, m)
         if self.ci.size:
-            np.add.at(diag, (self.ci, self.cj), lam[self.cg][:, None] * self.Phi[self.cl])
+            np.add.at(diag, (self.ci, self.cj), lam[self.cg][:, None] * self.Phic[self.cl])
         DE[:, idx, idx, :] += diag.transpose(0, 2, 1)
         parts.append(DE.ravel())
         if self.free:

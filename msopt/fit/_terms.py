@@ -11,7 +11,8 @@ rows and then the imaginary rows over the tabulated k (Eq. 19-20),
     Z = \\begin{bmatrix} 1 & 0 & -k^2 \\\\ 0 & k & 0 \\end{bmatrix}, \\quad
     \\Phi = \\begin{bmatrix} k^2 (k^2 + r^2)^{-1} \\\\ -k r (k^2 + r^2)^{-1} \\end{bmatrix}
 
-and the term's equality constraints (Eq. 21-23, A2 = 0) read ``H a + H_v v = c``.
+and the term's equality constraints (Eq. 21-23, A2 = 0, and on rigid-body columns
+``A0 = Q(0)`` and ``A1 - sum_p v_p / r_p = Q'(0)``) read ``H a + H_v v = c``.
 Eliminating the constrained part of ``a`` and projecting out the free part (the
 weighted least-squares optimum for any ``v``) leaves
 
@@ -124,7 +125,14 @@ def build_term_system(
         for r, (kind, idx) in enumerate(rows):
             if kind == "a2":
                 H[r, 2] = 1.0
-                data_rows.append(-1)
+                data_rows.append(None)
+            elif kind == "a0":  # A0 = a0_target
+                H[r, 0] = 1.0
+                data_rows.append(table.a0_target)
+            elif kind == "slope":  # A1 - sum_p v_p / r_p = slope_target
+                H[r, 1] = 1.0
+                Hv[r] = -1.0 / roots
+                data_rows.append(table.slope_target)
             else:
                 row = idx if kind == "re" else n_k + idx
                 H[r] = Z[row]
@@ -135,7 +143,9 @@ def build_term_system(
         T = ys.shape[0]
         c = np.zeros((T, len(rows)))
         for r, row in enumerate(data_rows):
-            if row >= 0:
+            if isinstance(row, np.ndarray):
+                c[:, r] = row[sel]
+            elif row is not None:
                 c[:, r] = ys[:, row]
         if rows:
             Hp = _clean(np.linalg.pinv(H))  # (3, n_con)

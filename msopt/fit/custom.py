@@ -156,9 +156,11 @@ class SlopeAtZero:
     terms, columns, rows : optional
         Which terms (default all).
     value : array_like, optional
-        Target slope (real). Default: ``Im Q(ik_1) / k_1`` at the smallest non-zero
-        tabulated ``k_1`` (first-order accurate in ``k_1``; exact in the limit the
-        paper uses, ``k_g = k_2 -> 0``).
+        Target slope (real). Default: the table's limit ``lim Im Q(ik) / k``
+        extrapolated from the lowest non-zero k (:func:`msopt.rigid.low_frequency`).
+        The rigid-body columns carry this constraint already, with kinematically
+        consistent targets (``Constraints.rigid_body``); selecting them again is an
+        error.
     """
 
     terms: Sequence | None = None

@@ -40,7 +40,7 @@ from ..aero import AeroData
 from ..constraints import ConstraintTable
 from ._common import check_roots, default_roots, prepare
 from ._terms import build_term_system
-from .als import fit_als
+from .als import _rebalance, fit_als
 from .custom import (
     A2Bound,
     Custom,
@@ -202,7 +202,7 @@ class _Builder:
         for ell in range(n_k):
             re_mask = np.zeros((n_r, n_c), dtype=bool)
             if t.k0_index == ell:
-                re_mask |= t.k0
+                re_mask |= t.k0 & ~t.a0_set
             re_mask |= t.kf_index == ell
             im_mask = t.kg_index == ell
             re, im = parts[ell]
@@ -218,6 +218,15 @@ class _Builder:
                                f"Im match k={data.k[ell]:g}", True, "table"))
         if t.a2_zero.any():
             blocks.append((A2[_lin(t.a2_zero)], 0.0, 0.0, "A2=0", True, "table"))
+        if t.a0_set.any():  # rigid-body columns: A0 = Q(0)
+            idx = _lin(t.a0_set)
+            blocks.append((A0[idx] - ca.DM(t.a0_target.T.ravel()[idx]), 0.0, 0.0,
+                           "A0=Q(0) (rigid body)", True, "table"))
+        if t.slope_set.any():  # rigid-body columns: slope at k = 0
+            idx = _lin(t.slope_set)
+            self.match_info.append((len(blocks), "slope", -1, idx))
+            blocks.append((ap.slope_at_zero()[idx] - ca.DM(t.slope_target.T.ravel()[idx]),
+                           0.0, 0.0, "slope at k=0 (rigid body)", True, "table"))
         # gauge: balanced norms of each column of D and row of E; the NLP has no
         # parameters (an empty p keeps the hess_lag signature)
         self.p = self.sym.sym("p", 0, 1)
@@ -283,11 +292,18 @@ class _Builder:
             return out
         if isinstance(c, SlopeAtZero):
             mask = term_mask(data, c.terms, c.columns, c.rows)
+            both = mask & self.table.slope_set
+            if both.any():
+                i, j = np.argwhere(both)[0]
+                raise ValueError(
+                    f"SlopeAtZero duplicates the rigid-body slope constraint of the table on "
+                    f"term ({i}, {j}) (Constraints.rigid_body); select other terms or pass "
+                    f"rigid_body=False"
+                )
             if c.value is None:
-                t = self.table
-                nz = [i for i, kk in enumerate(data.k) if kk > 0 and i != t.k0_index]
-                k1 = nz[0]
-                target = data.Q[k1].imag / data.k[k1]
+                from ..rigid import low_frequency
+
+                target = low_frequency(data).slope
             else:
                 target = np.broadcast_to(np.asarray(c.value, dtype=float), (n_r, n_c))
             idx = _lin(mask)
@@ -335,7 +351,7 @@ class _Builder:
             if part not in (kind, "both"):
                 continue
             if kind == "real":
-                has = (t.kf_index == ell) | (t.k0 if t.k0_index == ell else False)
+                has = (t.kf_index == ell) | ((t.k0 & ~t.a0_set) if t.k0_index == ell else False)
                 table_val = self.data.Q[ell].real
                 tv = np.asarray(target).real
             else:
@@ -651,13 +667,14 @@ def fit_nlp(
                 "stats": stats, "ws": ws, "ws_feasible": ws_feasible, "extra_v": extra_v,
                 "viol": viol, "start": s_idx}
         # the warm start is a candidate too: the result is never worse than it
-        if ws_feasible and (not feasible or eps > ws.eps_total):
+        if ws_feasible and (not feasible or eps > ws.eps_total * (1 + 1e-9)):
             cand.update(x=x0, eps=float(ws.eps_total), ok=False, feasible=True,
                         viol=ws_viol, extra_v=builder.violations(x0)[1], fell_back=True)
         if best is None or _better(cand, best):
             best = cand
 
     D, E, R, A0, A1, A2 = builder.unpack(best["x"])
+    D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
     order = np.argsort(-R, kind="stable")
     D, E, R = D[:, order], E[order], R[order]
     if not extra and best["feasible"]:

@@ -12,7 +12,8 @@ from scipy.optimize import OptimizeResult
 from ..aero import AeroData
 from ..constraints import ConstraintTable
 
-__all__ = ["FitResult", "evaluate_approximation", "fit_errors", "constraint_violations"]
+__all__ = ["FitResult", "evaluate_approximation", "fit_errors", "constraint_violations",
+           "slope_at_zero"]
 
 
 def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
@@ -62,21 +63,41 @@ def fit_errors(data: AeroData, Qfit: np.ndarray, W: np.ndarray) -> dict:
     }
 
 
-def constraint_violations(data: AeroData, table: ConstraintTable, Qfit, A2) -> dict:
+def slope_at_zero(A1, D, E, R) -> np.ndarray:
+    """``dQ~/d(ik)`` at k = 0: ``A1 - D R^-1 E`` (real, (n_rows, n_cols))."""
+    return np.asarray(A1) - (np.asarray(D) / np.asarray(R)[None, :]) @ np.asarray(E)
+
+
+def constraint_violations(data: AeroData, table: ConstraintTable, Qfit, A2, *,
+                          A0=None, slope=None) -> dict:
     """Absolute violation of each kind of constraint (max over terms).
+
+    Parameters
+    ----------
+    data, table
+        The table and the constraints in force.
+    Qfit : ndarray, shape (n_k, n_rows, n_cols)
+        The approximation at the tabulated k.
+    A2, A0 : ndarray, shape (n_rows, n_cols)
+    slope : ndarray, shape (n_rows, n_cols)
+        ``dQ~/d(ik)`` at k = 0 (:func:`slope_at_zero`).
 
     Returns
     -------
     dict
-        ``k0``, ``kf``, ``kg``, ``a2_zero``: the largest ``|Q~ - Q|`` of the matched
-        part (or ``|A2|``) over the terms that carry that constraint; 0 where none.
+        ``k0``, ``kf``, ``kg``, ``a2_zero``, ``slope``: the largest ``|Q~ - Q|`` of the
+        matched part (``|A0 - target|`` on rigid-body columns, ``|A2|``, the slope's
+        deviation) over the terms that carry that constraint; 0 where none.
     """
     out = {}
     dQ = Qfit - data.Q
-    if table.k0.any():
-        out["k0"] = float(np.abs(dQ[table.k0_index].real[table.k0]).max())
-    else:
-        out["k0"] = 0.0
+    k0_data = table.k0 & ~table.a0_set
+    v = 0.0
+    if k0_data.any():
+        v = float(np.abs(dQ[table.k0_index].real[k0_data]).max())
+    if table.a0_set.any() and A0 is not None:
+        v = max(v, float(np.abs(A0 - table.a0_target)[table.a0_set].max()))
+    out["k0"] = v
     for name, idx, part in (("kf", table.kf_index, np.real), ("kg", table.kg_index, np.imag)):
         sel = idx >= 0
         if sel.any():
@@ -85,6 +106,9 @@ def constraint_violations(data: AeroData, table: ConstraintTable, Qfit, A2) -> d
         else:
             out[name] = 0.0
     out["a2_zero"] = float(np.abs(A2[table.a2_zero]).max()) if table.a2_zero.any() else 0.0
+    out["slope"] = 0.0
+    if table.slope_set.any() and slope is not None:
+        out["slope"] = float(np.abs(slope - table.slope_target)[table.slope_set].max())
     return out
 
 
@@ -234,7 +258,8 @@ def finish_result(
     """Assemble a :class:`FitResult`, computing the errors from the matrices."""
     Qfit = evaluate_approximation(A0, A1, A2, D, E, R, data.k)
     err = fit_errors(data, Qfit, W)
-    viol = constraint_violations(data, table, Qfit, A2)
+    viol = constraint_violations(data, table, Qfit, A2, A0=A0,
+                                 slope=slope_at_zero(A1, D, E, R))
     res = FitResult(
         A0=A0, A1=A1, A2=A2, D=D, E=E, R=np.asarray(R, dtype=float),
         roots=np.asarray(roots, dtype=float), n_lag_states=int(np.size(R)), method=method,
