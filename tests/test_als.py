@@ -135,9 +135,10 @@ def test_ha145b_six_roots_between_four_roots_and_roger():
     p = problems.load("ha145b")
     c = Constraints(k0_tol=1e-5, kf=1.0, kg=1.0)
     r6 = -np.geomspace(0.05, 1.0, 6)
-    m6 = fit_als(p.aero, roots=r6, constraints=c, max_iter=20000, rtol=0.0)
+    # the paper's initial D (the default start gives 0.204787 and 0.150466, nearby minima)
+    m6 = fit_als(p.aero, roots=r6, constraints=c, max_iter=20000, rtol=0.0, D0=default_D(10, 6))
     m4 = fit_als(p.aero, roots=-np.geomspace(0.05, 1.0, 4), constraints=c, max_iter=20000,
-                 rtol=0.0)
+                 rtol=0.0, D0=default_D(10, 4))
     rog = fit_roger(p.aero, roots=r6, constraints=c)
     print(f"HA145B eps_t: MS m=4 {m4.eps_total:.6f}, MS m=6 {m6.eps_total:.6f}, "
           f"Roger 6 roots ({rog.n_lag_states} states) {rog.eps_total:.6f}")

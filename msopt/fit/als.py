@@ -13,7 +13,7 @@ from ._common import pick_roots, prepare
 from ._terms import TermSystem, build_term_system
 from .result import FitResult, finish_result
 
-__all__ = ["fit_als", "default_D"]
+__all__ = ["fit_als", "default_D", "initial_D"]
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +31,23 @@ def default_D(n_rows: int, m: int) -> np.ndarray:
     for i in range(max(n_rows, m)):
         D[i % n_rows, i % m] = 1.0
     return D
+
+
+def initial_D(data: AeroData, W: np.ndarray, m: int) -> np.ndarray:
+    """Default initial D: the leading left singular vectors of the weighted table.
+
+    ``X = [W_l Re Q_l, W_l Im Q_l]_l`` side by side (n_rows x 2 n_k n_cols); column p
+    of D is the ``(p mod r)``-th left singular vector of X (r = rank, at most
+    n_rows), the directions in which the rows of the table vary most. Unlike the
+    paper's identity-like default (:func:`default_D`) it transforms with the data:
+    flipping the sign of a mode (its row and column of Q) flips the same row of D,
+    so the fit does not depend on the arbitrary signs of the mode shapes.
+    """
+    Q = np.asarray(data.Q) * W
+    X = np.concatenate([Q.real, Q.imag], axis=0).transpose(1, 0, 2).reshape(data.n_rows, -1)
+    U, sv, _ = np.linalg.svd(X, full_matrices=False)
+    r = max(1, int(np.sum(sv > 1e-12 * max(sv[0], 1e-300))))
+    return U[:, np.arange(m) % r].copy()
 
 
 def _solve_E(sys: TermSystem, D: np.ndarray) -> np.ndarray:
@@ -105,7 +122,9 @@ def fit_als(
     D0 : ndarray, shape (n_rows, m0), optional
         Initial D, columns in the order of ``roots`` as given. With ``m0 < m``
         the missing columns are the default ones (the paper's m -> m + 3
-        procedure); default :func:`default_D`.
+        procedure); default :func:`initial_D` (sign-covariant; the paper's own
+        default, which depends on the signs of the modes, is
+        ``D0=default_D(n_rows, m)``).
     max_iter : int
         Cap on D -> E -> D cycles.
     rtol : float
@@ -136,7 +155,7 @@ def fit_als(
         raise ValueError(f"rtol must be >= 0, got {rtol}")
 
     if D0 is None:
-        D = default_D(data.n_rows, m)
+        D = initial_D(data, W, m)
     else:
         D0 = np.asarray(D0, dtype=float)
         if D0.ndim != 2 or D0.shape[0] != data.n_rows or D0.shape[1] > m:
@@ -145,7 +164,7 @@ def fit_als(
             )
         if not np.isfinite(D0).all():
             raise ValueError("D0 has non-finite entries")
-        D = default_D(data.n_rows, m)
+        D = initial_D(data, W, m)
         D[:, : D0.shape[1]] = D0
         if given is not None:
             # columns follow the caller's root order; R is sorted decreasing
