@@ -267,7 +267,9 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
                  f"{f.get('starts', 1)} start(s)")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
-            res = fit_nlp(aero, roots=als.roots, constraints=cons, weighting=weighting,
+            # free roots from a number of lags start from roots that respect the gap
+            start = dict(lags=lags) if (free and roots is None) else dict(roots=als.roots)
+            res = fit_nlp(aero, **start, constraints=cons, weighting=weighting,
                           free_roots=free, starts=f.get("starts", 1), seed=f.get("seed", 0),
                           root_bounds=tuple(f["root_bounds"]) if "root_bounds" in f else None,
                           extra=_extras(spec), settings=settings,
@@ -368,7 +370,8 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
         "units": aero.units,
         "table": {"n_k": aero.n_k, "n_rows": aero.n_rows, "n_cols": aero.n_cols,
                   "n_s": aero.n_s, "n_c": aero.n_c, "n_g": aero.n_g, "n_h": aero.n_h,
-                  "k": [float(x) for x in aero.k], "b": aero.b, "mach": aero.mach},
+                  "k": [float(x) for x in aero.k], "b": aero.b, "mach": aero.mach,
+                  "rigid_modes": [aero.col_labels[i] for i in aero.rigid_modes]},
         "constraints": fit.constraints.describe().splitlines(),
         "fit": fit.summary() | {
             "solver_status": fit.get("solver_status"),

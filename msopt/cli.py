@@ -353,14 +353,26 @@ def _cmd_flutter(args) -> int:
         mdl = extra["model"]
         print(f"model  {mdl['method']}, {mdl['n_lag_states']} lag states, "
               f"eps_t {mdl['eps_total']:.5g}")
+    if problem.aero.rigid_modes:
+        d = problem.aero
+        print("rigid-body modes " + ", ".join(d.col_labels[i] for i in d.rigid_modes))
+        rigid = [nm for nm in res.branch_names[: len(d.rigid_modes)]] if res.method == "pk" \
+            else [nm for nm in res.branch_names if nm != "aerodynamic lag"][: len(d.rigid_modes)]
+        print("rigid-body branches " + ", ".join(rigid))
+    for u in res.unstable_at_start:
+        print(f"unstable at the first speed: root {u['root'][0]:.4g}{u['root'][1]:+.4g}i "
+              f"({u['branch']}): {u['cause']}")
     if not res.flutter:
         print("no flutter in the speed range")
     for f in res.flutter:
         print(f"flutter  V = {f['speed']:.6g}  q = {f['dynamic_pressure']:.6g}  "
               f"omega = {f['frequency_rad_s']:.5g} rad/s ({f['frequency_hz']:.4g} Hz)  "
-              f"k = {f['k']:.4g}  branch {f['branch']}")
+              f"k = {f['k']:.4g}  branch {f['branch']} ({f['branch_name']}): {f['mechanism']}")
+    kinds = {"static": "static", "free": "free aircraft, in the sweep",
+             "restrained": "rigid-body modes restrained"}
     for d in res.divergence:
-        print(f"divergence  V = {d['speed']:.6g}  q = {d['dynamic_pressure']:.6g}")
+        print(f"divergence  V = {d['speed']:.6g}  q = {d['dynamic_pressure']:.6g}  "
+              f"({kinds.get(d['kind'], d['kind'])})")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Flutter: the p-k method on the tabulated forces, and state-space eigenvalue sweeps.
+"""Flutter and divergence: the p-k method on the tabulated forces, and state-space sweeps.
 
 p-k method (Hassig's form, as in Nastran's PK): at speed V and density rho, for each
 mode branch find ``p`` with
@@ -11,23 +11,52 @@ mode branch find ``p`` with
 iterating on k. ``Q(k)`` between tabulated k is a cubic spline of the real and of the
 imaginary parts of every term (``interpolation="cubic"``, default; "linear" is the
 other choice), beyond the highest tabulated k a straight line through the last two
-points, and ``Q_I(k)/k`` at ``k -> 0`` is the spline's slope at the first point.
-Damping ``g = 2 Re p / Im p`` (structural-damping convention), frequency ``Im p``.
-Branches are tracked from the in-vacuo modes by continuity in V: at each speed a
-branch takes the eigenvalue whose eigenvector correlates best (MAC) with its previous
-one, so the result does not depend on eigenvalue order. A flutter point is a branch
-whose damping crosses zero upwards; it is refined by a root solve on that branch.
-Divergence: the smallest positive ``q`` with ``det(K - q Q_R(0)) = 0``.
+points, and ``Q_I(k)/k`` at ``k -> 0`` is the spline's slope at the first point. On the
+rigid-body columns of a free-free model the limits at k -> 0 are the kinematically
+consistent ones of :func:`msopt.rigid.rigid_kinematics` (a k = 0 point is added when
+the table has none), so the flight-dynamics zero roots stay at zero.
 
-State-space sweeps (the paper's Fig. 9): eigenvalues of the ASE model (Eq. 11-12) over
-a sweep of V at constant density, or of q at constant V, tracked by nearest neighbour;
-flutter where an oscillatory root crosses ``Re = 0``, refined by a root solve.
+Branches. Each branch starts from an in-vacuo mode (by frequency, rigid-body modes
+first) and is followed by continuation in V, with internal steps of at most
+``max_step`` (relative) between the requested speeds. At every speed the roots are
+assigned to the branches *jointly* (a linear assignment that maximizes the mass-
+weighted eigenvector correlation, MAC, with the previous speed's roots, with a small
+distance term), so no two branches take one root and the result does not depend on
+mode or eigenvalue order. Rigid-body branches start from the quasi-steady (k = 0)
+roots at the first speed, the non-trivial ones first: short period, Dutch roll, roll
+subsidence, spiral where the model has the modes; the remaining rigid branches sit on
+the neutral zero roots (altitude, lateral position, ... without gravity). Damping
+``g = 2 Re p / Im p`` (structural-damping convention), frequency ``Im p``.
+
+A root is *neutral* when ``|Re p| <= neutral_tol * omega_ref`` with ``omega_ref`` the
+larger of the highest in-vacuo frequency and ``V / b`` (default ``neutral_tol = 1e-6``):
+the zero roots of a free-free model are neutral, not unstable.
+
+A flutter point is an oscillatory branch whose damping crosses zero upwards, refined by a
+root solve on that branch; it is named body-freedom flutter when its branch is a
+rigid-body branch or its eigenvector has at least 50 % rigid-body participation
+(mass-weighted; reported as ``rigid_share``).
+Divergence: without rigid-body modes, the smallest positive ``q`` with
+``det(K - q Q_R(0)) = 0`` (static divergence, at any speed). With rigid-body modes,
+(a) a real root of the free aircraft crossing zero inside the sweep ("free": rigid-body
+modes free), refined by bisection, and (b) the static divergence with the rigid-body
+modes restrained ("restrained": their rows and columns removed, e.g. a wing with its
+fuselage held); ``det(K - q Q_R(0))`` of the free aircraft is zero at every ``q`` and
+says nothing.
+
+State-space sweeps (the paper's Fig. 9): all eigenvalues of the ASE model (Eq. 11-12)
+over a sweep of V at constant density, or of q at constant V, tracked by a linear
+assignment between consecutive points (with internal steps as above); flutter where an
+oscillatory root crosses ``Re = 0``, divergence where a real root does, both refined.
+Roots unstable at the first point that are neutral within the tolerance do not count;
+other unstable real roots (typically fit artefacts) are reported with their cause.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicSpline, interp1d
@@ -36,14 +65,25 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from .aero import AeroData, Structure
 from .ase import FlightCondition, ase_model, check_positive_definite
-from .fit.result import FitResult
+from .fit.result import FitResult, slope_at_zero
+from .rigid import ANTISYMMETRIC_MOTIONS, SYMMETRIC_MOTIONS, motion_of, rigid_kinematics
 
 __all__ = [
     "QInterpolator", "FlutterResult", "pk_flutter", "statespace_flutter", "divergence",
-    "compare_flutter",
+    "compare_flutter", "NEUTRAL_TOL",
 ]
 
 log = logging.getLogger(__name__)
+
+NEUTRAL_TOL = 1e-6
+"""Default relative tolerance of neutral stability (see the module docstring)."""
+
+MAX_STEP = 0.04
+"""Default largest relative speed step of the internal continuation."""
+
+BFF_PARTICIPATION = 0.5
+"""Rigid-body share of a flutter eigenvector (mass-weighted) from which on an elastic
+branch's flutter is called body-freedom flutter (a rigid-body branch's always is)."""
 
 
 class QInterpolator:
@@ -53,9 +93,12 @@ class QInterpolator:
     ----------
     data : AeroData
     kind : {"cubic", "linear"}
+    rigid_body : bool
+        Use the kinematically consistent limits at k -> 0 on the rigid-body columns
+        (module docstring; default True).
     """
 
-    def __init__(self, data: AeroData, kind: str = "cubic"):
+    def __init__(self, data: AeroData, kind: str = "cubic", *, rigid_body: bool = True):
         if kind not in ("cubic", "linear"):
             raise ValueError(f"interpolation must be 'cubic' or 'linear', got {kind!r}")
         n = data.n_s
@@ -63,56 +106,110 @@ class QInterpolator:
         self.k = np.asarray(data.k)
         self.kmax = float(self.k[-1])
         self.kind = kind
-        if kind == "cubic" and self.k.size >= 3:
-            self._re = CubicSpline(self.k, Q.real, axis=0, bc_type="not-a-knot")
-            self._im = CubicSpline(self.k, Q.imag, axis=0, bc_type="not-a-knot")
-            self._dim0 = self._im(self.k[0], 1)
-        else:
-            self._re = interp1d(self.k, Q.real, axis=0, fill_value="extrapolate")
-            self._im = interp1d(self.k, Q.imag, axis=0, fill_value="extrapolate")
-            self._dim0 = (Q.imag[1] - Q.imag[0]) / (self.k[1] - self.k[0])
-        self.Q0_real = np.asarray(self._re(0.0))
-
+        self._re, self._im, self._dim0 = self._splines(self.k, Q.real, Q.imag, None)
+        self.rigid = tuple(data.rigid_modes) if rigid_body else ()
+        if self.rigid:
+            kin = rigid_kinematics(data)
+            R = list(self.rigid)
+            Q0t, St = kin.Q0[:n], kin.slope[:n]
+            re, im = Q[:, :, R].real.copy(), Q[:, :, R].imag.copy()
+            if self.k[0] == 0.0:
+                kr = self.k
+                re[0], im[0] = Q0t, 0.0
+            else:
+                kr = np.r_[0.0, self.k]
+                re = np.concatenate([Q0t[None], re])
+                im = np.concatenate([np.zeros_like(Q0t)[None], im])
+            self._rig = self._splines(kr, re, im, St)
+            self._dim0 = np.array(self._dim0)
+            self._dim0[:, R] = St
+        self.Q0_real = self._eval(0.0)[0]
         # beyond the table: straight lines through the last two points (a cubic's end
         # polynomial runs away); p-k branches of high modes at low speed reach there
         k1, k2 = self.k[-2], self.k[-1]
         self._end = (Q[-1], (Q[-1] - Q[-2]) / (k2 - k1))
+
+    def _splines(self, k, re, im, slope0):
+        if self.kind == "cubic" and k.size >= 3:
+            if slope0 is None:
+                sr = CubicSpline(k, re, axis=0, bc_type="not-a-knot")
+                si = CubicSpline(k, im, axis=0, bc_type="not-a-knot")
+                d0 = si(k[0], 1)
+            else:  # rigid-body columns: Re even (zero slope), Im with the slope at 0
+                sr = CubicSpline(k, re, axis=0, bc_type=((1, np.zeros_like(re[0])), "not-a-knot"))
+                si = CubicSpline(k, im, axis=0, bc_type=((1, slope0), "not-a-knot"))
+                d0 = slope0
+        else:
+            sr = interp1d(k, re, axis=0, fill_value="extrapolate")
+            si = interp1d(k, im, axis=0, fill_value="extrapolate")
+            d0 = (im[1] - im[0]) / (k[1] - k[0]) if slope0 is None else slope0
+        return sr, si, d0
 
     def _eval(self, k):
         if k > self.kmax:
             q2, slope = self._end
             Q = q2 + (k - self.kmax) * slope
             return Q.real, Q.imag
-        return np.asarray(self._re(k)), np.asarray(self._im(k))
+        re, im = np.array(self._re(k)), np.array(self._im(k))
+        if self.rigid:
+            R = list(self.rigid)
+            re[:, R], im[:, R] = self._rig[0](k), self._rig[1](k)
+        return re, im
 
     def __call__(self, k: float) -> np.ndarray:
+        """``Q_ss(ik)``, complex (n_s, n_s)."""
         re, im = self._eval(k)
         return re + 1j * im
 
     def real_and_damping(self, k: float):
         """``Q_R(k)`` and ``Q_I(k) / k`` (the slope of ``Q_I`` at ``k = 0``)."""
         QR, QI = self._eval(k)
-        if k <= max(1e-9, self.k[0]):
+        if k <= max(1e-9 * self.kmax, 0.0 if self.rigid else self.k[0]):
             return QR, np.asarray(self._dim0)
         return QR, QI / k
+
+
+def _restrained(data: AeroData, structure: Structure):
+    """Table and structure with the rigid-body modes removed (held)."""
+    e = list(data.elastic_modes)
+    Q = np.asarray(data.Q)[:, e][:, :, e]
+    d = AeroData(k=data.k, Q=Q, b=data.b, mach=data.mach,
+                 row_labels=tuple(data.row_labels[i] for i in e),
+                 col_labels=tuple(data.col_labels[i] for i in e), units=data.units)
+    s = Structure(M=structure.M[np.ix_(e, e)], K=structure.K[np.ix_(e, e)],
+                  B=structure.B[np.ix_(e, e)])
+    return d, s
 
 
 def divergence(data: AeroData, structure: Structure, rho: float, *,
                interpolation: str = "cubic") -> list[dict]:
     """Static divergence: positive real ``q`` with ``det(K - q Q_R(0)) = 0``.
 
+    With rigid-body modes (``data.rigid_modes``) they are restrained: the criterion is
+    applied to the elastic modes only (for a free aircraft the determinant vanishes at
+    every q; its divergence in flight is the "free" kind found by :func:`pk_flutter`
+    inside the sweep).
+
     Returns
     -------
     list of dict
-        ``speed``, ``dynamic_pressure``, sorted by speed.
+        ``speed``, ``dynamic_pressure``, ``kind`` (``"static"``, or ``"restrained"``
+        with rigid-body modes), sorted by speed.
     """
+    kind = "static"
+    if data.rigid_modes:
+        if not data.elastic_modes:
+            return []
+        data, structure = _restrained(data, structure)
+        kind = "restrained"
     Qi = QInterpolator(data, interpolation)
     w = eig(structure.K, Qi.Q0_real, right=False)
     out = []
     for q in w:
         if np.isfinite(q) and abs(q.imag) <= 1e-9 * abs(q) and q.real > 0:
             q = float(q.real)
-            out.append({"speed": float(np.sqrt(2 * q / rho)), "dynamic_pressure": q})
+            out.append({"speed": float(np.sqrt(2 * q / rho)), "dynamic_pressure": q,
+                        "kind": kind})
     return sorted(out, key=lambda r: r["speed"])
 
 
@@ -128,20 +225,31 @@ class FlutterResult:
     dynamic_pressures : ndarray, shape (n_v,)
     damping : ndarray, shape (n_v, n_branch)
         p-k: ``g = 2 Re p / Im p``; state space: ``Re lambda / |lambda|`` (damping ratio
-        with sign reversed: positive is unstable).
+        with sign reversed: positive is unstable). Real roots: ``+-inf`` by the sign of
+        the real part, 0 when neutral.
     frequency : ndarray, shape (n_v, n_branch)
         rad/s.
     roots : ndarray, shape (n_v, n_branch), complex
-        p-k roots or state-space eigenvalues (upper half plane).
+        p-k roots or state-space eigenvalues (upper half plane and real axis).
     flutter : list of dict
-        ``speed, dynamic_pressure, frequency_rad_s, frequency_hz, k, branch`` sorted by
-        speed; p-k branch j starts from the j-th in-vacuo mode by frequency, a
-        state-space branch is the j-th upper-half-plane eigenvalue of the first point
-        ordered by frequency.
+        ``speed, dynamic_pressure, frequency_rad_s, frequency_hz, k, branch,
+        branch_name, mechanism`` sorted by speed; p-k branch j starts from the j-th
+        in-vacuo mode by frequency, a state-space branch is the j-th root of the first
+        point ordered by frequency.
     divergence : list of dict
-        p-k: the lowest static divergence speed (``speed, dynamic_pressure``), at any
-        speed, or empty.
+        ``speed, dynamic_pressure, kind`` sorted by speed (see the module docstring).
     units : str
+    b : float
+    branch_names : tuple of str
+        Name of each branch: the mode it starts from, or for rigid-body branches the
+        flight-dynamics root (``"short period"``, ``"Dutch roll"``, ``"roll
+        subsidence"``, ``"spiral"``, ``"<mode> (neutral)"``); state space also
+        ``"aerodynamic lag"``.
+    neutral_tol : float
+        Relative tolerance of neutral stability used.
+    unstable_at_start : list of dict
+        State space: roots unstable at the first point, with ``root``, ``kind`` and
+        ``cause`` (a diagnosis and what to do).
     """
 
     method: str
@@ -154,6 +262,9 @@ class FlutterResult:
     divergence: list
     units: str = ""
     b: float = 1.0
+    branch_names: tuple = ()
+    neutral_tol: float = NEUTRAL_TOL
+    unstable_at_start: list = field(default_factory=list)
 
     def first(self) -> dict | None:
         """The lowest-speed flutter point, or None."""
@@ -162,54 +273,14 @@ class FlutterResult:
     def summary(self) -> dict:
         """JSON-serialisable (``msopt flutter --json``)."""
         return {"method": self.method, "units": self.units, "flutter": self.flutter,
-                "divergence": self.divergence}
+                "divergence": self.divergence, "branch_names": list(self.branch_names),
+                "unstable_at_start": self.unstable_at_start}
 
 
-def _point(V, q, omega, b, branch):
+def _point(V, q, omega, b, branch, name="", mechanism="flutter"):
     return {"speed": float(V), "dynamic_pressure": float(q), "frequency_rad_s": float(omega),
             "frequency_hz": float(omega / (2 * np.pi)), "k": float(omega * b / V),
-            "branch": int(branch)}
-
-
-def _mac(a, b):
-    return abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real + 1e-300)
-
-
-class _PK:
-    def __init__(self, data, structure, rho, interpolation):
-        self.Qi = QInterpolator(data, interpolation)
-        self.M, self.B, self.K = structure.M, structure.B, structure.K
-        self.b, self.rho = data.b, rho
-        self.n = structure.n_s
-
-    def eigs(self, V, k):
-        q = 0.5 * self.rho * V**2
-        QR, QIk = self.Qi.real_and_damping(k)
-        n = self.n
-        Bt = self.B - q * self.b / V * QIk
-        Kt = self.K - q * QR
-        Minv = np.linalg.inv(self.M)
-        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kt, -Minv @ Bt]])
-        lam, vec = np.linalg.eig(A)
-        return lam, vec[:n]
-
-    def solve(self, V, p_guess, phi_guess, iters=200, tol=1e-10):
-        """Converge one branch at speed V from a guess."""
-        p, phi = p_guess, phi_guess
-        for _ in range(iters):
-            k = max(p.imag, 0.0) * self.b / V
-            lam, vec = self.eigs(V, k)
-            cand = lam.imag >= -1e-12 * max(abs(p), 1.0)
-            idx = np.flatnonzero(cand)
-            macs = np.array([_mac(vec[:, i], phi) for i in idx])
-            dist = np.abs(lam[idx] - p) / (abs(p) + 1.0)
-            j = idx[np.argmax(macs - 0.1 * dist)]
-            p_new, phi = lam[j], vec[:, j]
-            if abs(p_new - p) <= tol * (abs(p_new) + 1e-3):
-                p = p_new
-                break
-            p = p_new
-        return p, phi
+            "branch": int(branch), "branch_name": name, "mechanism": mechanism}
 
 
 def _check_inputs(data, structure, rho, velocities):
@@ -217,6 +288,9 @@ def _check_inputs(data, structure, rho, velocities):
         raise ValueError("flutter needs the structure (M, K): none given with the table")
     if rho is None:
         raise ValueError("flutter needs the air density rho: none given")
+    rho = float(rho)
+    if not np.isfinite(rho) or rho <= 0:
+        raise ValueError(f"rho (air density) must be positive, got {rho!r}")
     if structure.n_s != data.n_s:
         raise ValueError(f"structure has {structure.n_s} modes, the table n_s = {data.n_s}")
     check_positive_definite("M (generalized mass)", structure.M)
@@ -228,8 +302,220 @@ def _check_inputs(data, structure, rho, velocities):
     return v
 
 
+def _fine_grid(v: np.ndarray, max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Speeds with ratios of at most ``1 + max_step`` that contain ``v``; and the
+    positions of ``v`` in them."""
+    pts = [v[0]]
+    where = [0]
+    for a, b in zip(v[:-1], v[1:], strict=True):
+        n = max(1, int(np.ceil(np.log(b / a) / np.log1p(max_step))))
+        pts.extend(a * (b / a) ** (np.arange(1, n + 1) / n))
+        pts[-1] = b
+        where.append(len(pts) - 1)
+    return np.array(pts), np.array(where)
+
+
+def _mac_matrix(Phi, Psi, M):
+    """Mass-weighted MAC between the columns of Phi (n, a) and Psi (n, c)."""
+    MP = M @ Psi
+    num = np.abs(Phi.conj().T @ MP) ** 2
+    na = np.einsum("ia,ia->a", Phi.conj(), M @ Phi).real
+    nc = np.einsum("ic,ic->c", Psi.conj(), MP).real
+    return num / (na[:, None] * nc[None, :] + 1e-300)
+
+
+def _modes(structure: Structure, rigid: tuple):
+    """In-vacuo frequencies and mode shapes, rigid-body coordinates first (as unit
+    coordinate vectors, mass-orthonormalized), then the elastic modes by frequency."""
+    w2, modes = eigh(structure.K, structure.M)
+    n = structure.n_s
+    if rigid:
+        R = list(rigid)
+        E = np.zeros((n, len(R)))
+        E[R, np.arange(len(R))] = 1.0
+        L = np.linalg.cholesky(E.T @ structure.M @ E)
+        E = E @ np.linalg.inv(L).T
+        order = np.argsort(w2, kind="stable")
+        el = [j for j in order][len(R):]
+        modes = np.hstack([E, modes[:, el]])
+        w2 = np.r_[np.zeros(len(R)), w2[el]]
+    return np.sqrt(np.maximum(w2, 0.0)), modes
+
+
+def _participation(phi, M, idx):
+    """Share of the mass-weighted norm of ``phi`` on the coordinates ``idx``."""
+    e = (phi.conj() * (M @ phi)).real
+    tot = float(np.abs(e).sum()) + 1e-300
+    return float(np.abs(e[list(idx)]).sum()) / tot if len(idx) else 0.0
+
+
+def _rigid_root_name(p, phi, M, data, tol):
+    """Flight-dynamics name of a rigid-body root from its dominant rigid coordinate."""
+    R = list(data.rigid_modes)
+    e = np.abs((phi.conj() * (M @ phi)).real)
+    r = R[int(np.argmax(e[R]))]
+    motion = motion_of(data.col_labels[r])
+    if abs(p) <= tol:
+        return f"{data.col_labels[r]} (neutral)"
+    osc = abs(p.imag) > tol
+    if motion in SYMMETRIC_MOTIONS:
+        return "short period" if osc else "short period (aperiodic)"
+    if motion in ANTISYMMETRIC_MOTIONS:
+        if osc:
+            return "Dutch roll"
+        return "roll subsidence" if motion == "roll" else "spiral"
+    return "rigid-body oscillation" if osc else "rigid-body subsidence"
+
+
+class _PK:
+    """The p-k eigenproblem and the joint branch assignment."""
+
+    def __init__(self, data, structure, rho, interpolation, neutral_tol):
+        self.Qi = QInterpolator(data, interpolation)
+        self.M, self.B, self.K = structure.M, structure.B, structure.K
+        self.Minv = np.linalg.inv(self.M)
+        self.b, self.rho = data.b, rho
+        self.n = structure.n_s
+        self.data = data
+        self.omega0, self.modes = _modes(structure, data.rigid_modes)
+        el = self.omega0[self.omega0 > 0]
+        self.omega_low = 0.1 * float(el.min()) if el.size else 1.0
+        self.omega_max = float(self.omega0.max()) if self.omega0.size else 1.0
+        self.neutral_tol = neutral_tol
+
+    def tol(self, V):
+        """Absolute neutral-stability tolerance at speed V (1/s)."""
+        return self.neutral_tol * max(self.omega_max, V / self.b)
+
+    def matrix(self, V, k):
+        q = 0.5 * self.rho * V**2
+        QR, QIk = self.Qi.real_and_damping(k)
+        n = self.n
+        Bt = self.B - q * self.b / V * QIk
+        Kt = self.K - q * QR
+        return np.block([[np.zeros((n, n)), np.eye(n)],
+                         [-self.Minv @ Kt, -self.Minv @ Bt]])
+
+    def candidates(self, V, k):
+        """Eigenvalues in the closed upper half plane (real ones once) and their
+        structural eigenvectors."""
+        lam, vec = np.linalg.eig(self.matrix(V, k))
+        keep = lam.imag >= -1e-12 * (np.abs(lam) + self.omega_low)
+        lam, vec = lam[keep], vec[: self.n, keep]
+        lam = np.where(np.abs(lam.imag) <= 1e-12 * (np.abs(lam) + self.omega_low),
+                       lam.real + 0j, lam)
+        return lam, vec
+
+    def assign(self, lam, vec, p_ref, phi_ref, V, penalty=False):
+        """Joint assignment of candidates to all branches: column index per branch."""
+        mac = _mac_matrix(phi_ref, vec, self.M)
+        dist = np.abs(lam[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + self.omega_low)
+        cost = -mac + 0.1 * np.minimum(dist, 10.0)
+        if penalty:
+            cost = cost + 1.0 * (np.abs(lam) <= self.tol(V))[None, :]
+        rows, cols = linear_sum_assignment(cost)
+        out = np.empty(p_ref.size, dtype=int)
+        out[rows] = cols
+        return out
+
+    def solve_branch(self, j, V, p_ref, phi_ref, penalty=False, iters=100, tol=1e-10):
+        """Converge branch j at speed V against the references of all branches: the
+        fixed point ``k = b Im p(k) / V``, by direct iteration with secant steps on
+        ``F(k) = b Im p(k) / V - k`` once it converges slowly (heavily damped branches)."""
+        b = self.b
+
+        def at(k):
+            lam, vec = self.candidates(V, k)
+            c = self.assign(lam, vec, p_ref, phi_ref, V, penalty)[j]
+            return lam[c], vec[:, c]
+
+        p = p_ref[j]
+        k = max(p.imag, 0.0) * b / V
+        hist = []
+        for it in range(iters):
+            p_new, phi = at(k)
+            done = abs(p_new - p) <= tol * (abs(p_new) + 1e-3 * self.omega_low)
+            p = p_new
+            if done:
+                return p, phi, True
+            f = max(p.imag, 0.0) * b / V - k
+            hist.append((k, f))
+            k_next = k + f
+            if it >= 3 and len(hist) >= 2:
+                (k1, f1), (k2, f2) = hist[-2], hist[-1]
+                if f2 != f1 and abs(f2) > 0.3 * abs(f1):  # slow: secant step
+                    ks = k2 - f2 * (k2 - k1) / (f2 - f1)
+                    if ks >= 0 and np.isfinite(ks):
+                        k_next = ks
+            k = k_next
+        return p, phi, False
+
+    def step(self, V, p_ref, phi_ref, penalty=False):
+        """All branches at speed V from the references (the previous speed)."""
+        n_b = p_ref.size
+        p = np.empty(n_b, dtype=complex)
+        phi = np.empty((self.n, n_b), dtype=complex)
+        bad = 0
+        for j in range(n_b):
+            p[j], phi[:, j], ok = self.solve_branch(j, V, p_ref, phi_ref, penalty)
+            bad += not ok
+        return p, phi, bad
+
+    def n_unstable_real(self, V):
+        """Real quasi-steady roots (k = 0) above the neutral tolerance."""
+        lam = np.linalg.eigvals(self.matrix(V, 0.0))
+        real = np.abs(lam.imag) <= 1e-9 * (np.abs(lam) + self.omega_low)
+        return int(np.sum(real & (lam.real > self.tol(V))))
+
+
+def _zero_crossings(count, xs, xtol=1e-10):
+    """Where a real root crosses zero upwards along ``xs``.
+
+    ``count(x)`` is the number of positive (non-neutral) real roots. A real root
+    passing through zero changes its parity; a complex pair with a positive real part
+    turning into two real roots (after flutter) does not. Each upward parity change
+    is located by bisection.
+    """
+    out = []
+    n0 = count(xs[0])
+    for a, b in zip(xs[:-1], xs[1:], strict=True):
+        nb = count(b)
+        if nb > n0 and (nb - n0) % 2:
+            na = n0
+            while b - a > xtol * b:
+                mid = 0.5 * (a + b)
+                if (count(mid) - na) % 2:
+                    b = mid
+                else:
+                    a = mid
+            out.append(float(b))
+        n0 = nb
+    return out
+
+
+def _damping(roots, tol_abs):
+    """g = 2 Re p / Im p; real roots +-inf by sign, neutral ones 0."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(roots.imag > tol_abs, 2 * roots.real / roots.imag,
+                     np.sign(roots.real) * np.inf)
+    g[np.abs(roots.real) <= tol_abs] = 0.0
+    return g
+
+
+def _mechanism(name, phi, M, data, rigid_branch):
+    """``"flutter"`` or ``"body-freedom flutter"`` with the participating modes, and the
+    rigid-body share of the eigenvector."""
+    e = np.abs((phi.conj() * (M @ phi)).real)
+    top = [data.col_labels[i] for i in np.argsort(-e, kind="stable")[:2]]
+    share = _participation(phi, M, data.rigid_modes)
+    if rigid_branch or share >= BFF_PARTICIPATION:
+        return f"body-freedom flutter ({name}; modes {', '.join(top)})", share
+    return f"flutter (modes {', '.join(top)})", share
+
+
 def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
-               interpolation: str = "cubic", units: str = "") -> FlutterResult:
+               interpolation: str = "cubic", units: str = "",
+               neutral_tol: float = NEUTRAL_TOL, max_step: float = MAX_STEP) -> FlutterResult:
     """p-k flutter analysis on the tabulated forces (see the module docstring).
 
     Parameters
@@ -239,8 +525,15 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
     structure : Structure
     rho : float
     velocities : array_like
-        Increasing airspeeds; the first must be stable.
+        Increasing airspeeds; the first must be stable. Any spacing: the branches are
+        continued with internal steps of at most ``max_step``.
     interpolation : {"cubic", "linear"}
+    units : str
+        Unit system, for reports.
+    neutral_tol : float
+        Relative tolerance of neutral stability (module docstring).
+    max_step : float
+        Largest relative speed step of the continuation (default 0.04).
 
     Returns
     -------
@@ -253,81 +546,157 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
         definite, a first speed that is already unstable.
     """
     v = _check_inputs(data, structure, rho, velocities)
-    pk = _PK(data, structure, rho, interpolation)
+    rho = float(rho)
+    if not 0 < max_step <= 0.5:
+        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+    pk = _PK(data, structure, rho, interpolation, neutral_tol)
     n = structure.n_s
-    w2, modes = eigh(structure.K, structure.M)
-    omega0 = np.sqrt(np.maximum(w2, 0.0))
-    n_b = n
-    roots = np.zeros((v.size, n_b), dtype=complex)
-    phis = [modes[:, j].astype(complex) for j in range(n_b)]
-    guesses = [complex(0.0, omega0[j]) for j in range(n_b)]
-    for iv, V in enumerate(v):
-        for j in range(n_b):
-            p, phi = pk.solve(V, guesses[j], phis[j])
-            roots[iv, j] = p
-            guesses[j], phis[j] = p, phi
-    freq = roots.imag
-    # non-oscillatory roots: +-inf by the sign of the real part, 0 for a neutral (rigid-body)
-    # root, whose real part is round-off of order 1e-9 of the structural frequencies
-    neutral = np.abs(roots) <= 1e-9 * max(float(omega0.max()), 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = np.where(freq > 1e-9, 2 * roots.real / freq, np.sign(roots.real) * np.inf)
-    g[neutral] = 0.0
-    if (g[0] > 0).any():
-        j = int(np.argmax(g[0]))
+    R = list(data.rigid_modes)
+    fine, where = _fine_grid(v, max_step)
+    p_ref = 1j * pk.omega0.astype(complex)
+    phi_ref = pk.modes.astype(complex)
+    n_fine = fine.size
+    roots = np.zeros((n_fine, n), dtype=complex)
+    vecs = np.zeros((n_fine, n, n), dtype=complex)
+    unconverged = 0
+    for iv, V in enumerate(fine):
+        p, phi, bad = pk.step(V, p_ref, phi_ref, penalty=(iv == 0 and bool(R)))
+        unconverged += bad
+        roots[iv], vecs[iv] = p, phi
+        p_ref, phi_ref = p, phi
+    if unconverged:  # heavily damped branches whose k iteration has no fixed point
+        log.info("p-k: %d branch solutions reached the iteration cap", unconverged)
+    tols = np.array([pk.tol(V) for V in fine])
+    g = _damping(roots, tols[:, None])
+    names = []
+    for j in range(n):
+        if j < len(R):
+            names.append(_rigid_root_name(roots[0, j], vecs[0, :, j], pk.M, data, tols[0]))
+        else:
+            e = np.abs(pk.modes[:, j])
+            names.append(data.col_labels[int(np.argmax(e))])
+    unstable = (roots[0].real > tols[0]) & (g[0] > 0)
+    if unstable.any():
+        j = int(np.argmax(np.where(unstable, roots[0].real, -np.inf)))
         raise ValueError(
-            f"the first speed V = {v[0]:g} is already unstable (branch {j}, g = {g[0, j]:.3g}); "
-            f"start the velocity range lower"
+            f"the first speed V = {v[0]:g} is already unstable (branch {j} "
+            f"{names[j]!r}, root {roots[0, j]:.4g}, g = {g[0, j]:.3g}); start the velocity "
+            f"range lower"
         )
     flutter = []
-    for j in range(n_b):
-        for iv in range(v.size - 1):
-            if g[iv, j] <= 0 < g[iv + 1, j] and freq[iv + 1, j] > 1e-9:
-                def damp(V, j=j, iv=iv):
-                    p, _ = pk.solve(V, roots[iv, j], _branch_phi(pk, v[iv], roots[iv, j]))
-                    return 2 * p.real / p.imag if p.imag > 1e-9 else -1.0
+    for j in range(n):
+        osc = roots[:, j].imag > tols
+        for iv in range(n_fine - 1):
+            if not (osc[iv] and osc[iv + 1] and roots[iv, j].real <= 0 < roots[iv + 1, j].real):
+                continue
+            pr, fr = roots[iv], vecs[iv]
 
-                try:
-                    Vf = brentq(damp, v[iv], v[iv + 1], xtol=1e-10 * v[iv + 1])
-                except ValueError:
-                    Vf = v[iv] - g[iv, j] * (v[iv + 1] - v[iv]) / (g[iv + 1, j] - g[iv, j])
-                pf, _ = pk.solve(Vf, roots[iv, j], _branch_phi(pk, v[iv], roots[iv, j]))
-                flutter.append(_point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j))
-                break
+            def re_at(V, j=j, pr=pr, fr=fr):
+                return pk.solve_branch(j, V, pr, fr)[0].real
+
+            a, b = fine[iv], fine[iv + 1]
+            try:
+                Vf = brentq(re_at, a, b, xtol=1e-10 * b)
+            except ValueError:
+                Vf = a - roots[iv, j].real * (b - a) / (roots[iv + 1, j].real - roots[iv, j].real)
+                warnings.warn(
+                    f"p-k: the flutter point of branch {j} ({names[j]}) between V = {a:g} and "
+                    f"{b:g} could not be refined by a root solve; linear interpolation used",
+                    RuntimeWarning, stacklevel=2)
+            pf, phif, _ = pk.solve_branch(j, Vf, pr, fr)
+            mech, share = _mechanism(names[j], phif, pk.M, data, j < len(R))
+            pt = _point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j, names[j], mech)
+            pt["rigid_share"] = share
+            flutter.append(pt)
     flutter.sort(key=lambda r: r["speed"])
-    div = divergence(data, structure, rho, interpolation=interpolation)[:1]  # the lowest
+    if R:
+        div = [{"speed": Vd, "dynamic_pressure": 0.5 * rho * Vd**2, "kind": "free"}
+               for Vd in _zero_crossings(pk.n_unstable_real, fine)]
+        div += divergence(data, structure, rho, interpolation=interpolation)[:1]
+        div.sort(key=lambda r: r["speed"])
+    else:
+        div = divergence(data, structure, rho, interpolation=interpolation)[:1]
+    sel = where
     return FlutterResult(method="pk", velocities=v, dynamic_pressures=0.5 * rho * v**2,
-                         damping=g, frequency=freq, roots=roots, flutter=flutter,
-                         divergence=div, units=units, b=data.b)
+                         damping=g[sel], frequency=roots[sel].imag, roots=roots[sel],
+                         flutter=flutter, divergence=div, units=units, b=data.b,
+                         branch_names=tuple(names), neutral_tol=neutral_tol)
 
 
-def _branch_phi(pk, V, p):
-    """Eigenvector of the root nearest p at speed V (for restarting a branch)."""
-    lam, vec = pk.eigs(V, max(p.imag, 0.0) * pk.b / V)
-    return vec[:, int(np.argmin(np.abs(lam - p)))]
-
-
-def _upper(ev, tol=1e-9):
-    """Eigenvalues in the closed upper half plane, real ones counted once."""
-    return ev[ev.imag >= -tol * (np.abs(ev) + 1.0)]
+def _diagnose(lam, vec, fit, structure, fc, tol):
+    """Cause of a root that is unstable at the first point of a state-space sweep."""
+    d = fit.data
+    n_s = d.n_s
+    s_part = float(np.sum(np.abs(vec[: 2 * n_s]) ** 2))
+    a_part = float(np.sum(np.abs(vec[2 * n_s:]) ** 2))
+    lag_share = a_part / (s_part + a_part + 1e-300)
+    k = abs(lam.imag) * d.b / fc.V
+    if abs(lam.imag) > tol:
+        if k > d.k[-1]:
+            return (f"oscillatory root at k = {k:.3g}, beyond the table's k_max = "
+                    f"{d.k[-1]:g}: the fit extrapolates there. Hint: start the sweep at a "
+                    f"higher speed or tabulate higher k")
+        return (f"oscillatory instability at k = {k:.3g} inside the table's range: flutter "
+                f"below the first speed. Hint: start the sweep lower")
+    if d.rigid_modes:
+        kin = rigid_kinematics(d)
+        R = list(d.rigid_modes)
+        S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)
+        res = kin.residual(np.asarray(fit.A0)[:, R], S[:, R], d.b)
+        if res > 1e-6:
+            return (f"real root from the rigid-body columns: the fit breaks rigid-body "
+                    f"kinematics at k -> 0 (A0 against b x slope x C, relative residual "
+                    f"{res:.2g}), which splits the neutral zero roots. Hint: fit with "
+                    f"Constraints(rigid_body=True) (the default)")
+    if lag_share > 0.5:
+        return (f"real root of the aerodynamic lag states ({100 * lag_share:.0f} % of the "
+                f"eigenvector): the fitted lags are unstable with the structure at this "
+                f"speed, a fit artefact. Hint: refit with another number of lags, free "
+                f"roots, or constraints at low k")
+    return (f"real root of the structural states ({100 * (1 - lag_share):.0f} % of the "
+            f"eigenvector): static instability below the first speed, or a fit artefact at "
+            f"k -> 0. Hint: compare with pk_flutter on the table")
 
 
 def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | None = None,
                        velocities=None, V: float | None = None, dynamic_pressures=None,
-                       units: str = "", callback=None) -> FlutterResult:
-    """Eigenvalues of the state-space model over a sweep, and their flutter crossings.
+                       units: str = "", callback=None, neutral_tol: float = NEUTRAL_TOL,
+                       max_step: float = MAX_STEP) -> FlutterResult:
+    """Eigenvalues of the state-space model over a sweep, and their crossings.
 
     Give either ``rho`` and ``velocities`` (constant density) or ``V`` and
     ``dynamic_pressures`` (constant speed and Mach, as the paper's Fig. 9).
 
+    Parameters
+    ----------
+    fit : FitResult
+    structure : Structure
+    rho, velocities : float, array_like
+        Constant-density sweep.
+    V, dynamic_pressures : float, array_like
+        Constant-speed sweep.
+    units : str
     callback : callable, optional
-        Called as ``callback(i, n_points)`` after each point of the sweep.
+        Called as ``callback(i, n_points)`` after each requested point of the sweep.
+    neutral_tol : float
+        Relative tolerance of neutral stability (module docstring).
+    max_step : float
+        Largest relative step of the internal continuation (default 0.04).
 
     Returns
     -------
     FlutterResult
-        ``roots`` are the tracked eigenvalues in the upper half plane; ``damping`` is
-        ``Re lambda / |lambda|``.
+        ``roots`` are the tracked eigenvalues (upper half plane and real axis);
+        ``damping`` is ``Re lambda / |lambda|``; ``divergence`` the real roots crossing
+        zero (``kind = "free"`` with rigid-body modes, else ``"static"``);
+        ``unstable_at_start`` the real (or beyond-the-table) roots unstable at the first
+        point, each with its cause (a RuntimeWarning says so too).
+
+    Raises
+    ------
+    ValueError
+        Bad inputs; an oscillatory root inside the table's k range unstable at the
+        first point (flutter below the sweep: start it lower).
     """
     data = fit.data
     if structure is None:
@@ -335,71 +704,168 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     if (rho is None) == (V is None):
         raise ValueError("give rho with velocities (constant density) or V with "
                          "dynamic_pressures (constant speed)")
+    if not 0 < max_step <= 0.5:
+        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
     if rho is not None:
         if velocities is None:
             raise ValueError("velocities are needed with rho")
-        v = _check_inputs(data, structure, rho, velocities)
-        conds = [FlightCondition(rho, Vi) for Vi in v]
+        xs = _check_inputs(data, structure, rho, velocities)
+        rho = float(rho)
+
+        def cond(x):
+            return FlightCondition(rho, x)
     else:
         if dynamic_pressures is None:
             raise ValueError("dynamic_pressures are needed with V")
-        qs = np.atleast_1d(np.asarray(dynamic_pressures, dtype=float))
-        if qs.size < 2 or (qs <= 0).any() or (np.diff(qs) <= 0).any():
+        xs = np.atleast_1d(np.asarray(dynamic_pressures, dtype=float))
+        if xs.size < 2 or (xs <= 0).any() or (np.diff(xs) <= 0).any():
             raise ValueError("dynamic_pressures must be at least 2 increasing positive values")
-        conds = [FlightCondition.from_q(qi, V) for qi in qs]
+        Vc = float(V)
 
-    def eig_at(fc):
-        return _upper(np.linalg.eigvals(ase_model(fit, structure, fc, hinge_outputs=False).A))
+        def cond(x):
+            return FlightCondition.from_q(x, Vc)
+    fine, where = _fine_grid(xs, max_step)
+    omega_max = float(np.sqrt(max(np.linalg.eigvals(np.linalg.solve(structure.M,
+                                                                     structure.K)).real.max(),
+                                  0.0)))
 
-    ev0 = eig_at(conds[0])
-    n_b = ev0.size
-    tracks = np.zeros((len(conds), n_b), dtype=complex)
-    tracks[0] = ev0[np.lexsort((ev0.real, ev0.imag))]
-    for i in range(1, len(conds)):
-        ev = eig_at(conds[i])
-        if ev.size != n_b:  # a real pair became complex or back: pad or trim
-            ev = np.resize(ev, n_b)
+    def tol_at(fc):
+        return neutral_tol * max(omega_max, fc.V / data.b)
+
+    def eig_at(x, vectors=False):
+        A = ase_model(fit, structure, cond(x), hinge_outputs=False).A
+        return np.linalg.eig(A) if vectors else np.linalg.eigvals(A)
+
+    def n_unstable_real(x):
+        ev = eig_at(x)
+        t = tol_at(cond(x))
+        return int(np.sum((np.abs(ev.imag) <= t) & (ev.real > t)))
+
+    ev0, vec0 = eig_at(fine[0], vectors=True)
+    order = np.lexsort((ev0.real, ev0.imag))
+    ev0, vec0 = ev0[order], vec0[:, order]
+    N = ev0.size
+    tracks = np.zeros((fine.size, N), dtype=complex)
+    tracks[0] = ev0
+    done = 0
+    for i in range(1, fine.size):
+        ev = eig_at(fine[i])
         cost = np.abs(tracks[i - 1][:, None] - ev[None, :])
         r, c = linear_sum_assignment(cost)
         tracks[i, r] = ev[c]
-        if callback is not None:
-            callback(i + 1, len(conds))
-    mag = np.abs(tracks) + 1e-300
-    damping = tracks.real / mag
-    if (tracks[0].real > 0).any():
-        j = int(np.argmax(tracks[0].real))
-        raise ValueError(f"the first point of the sweep is already unstable (eigenvalue "
-                         f"{tracks[0, j]:.4g}); start the sweep lower")
-    vel = np.array([c.V for c in conds])
-    qv = np.array([c.q for c in conds])
+        if callback is not None and i in where:
+            done += 1
+            callback(done + 1, xs.size)
+    t0 = tol_at(cond(fine[0]))
+    keep = np.flatnonzero(tracks[0].imag >= -t0)
+    tracks, vec0 = tracks[:, keep], vec0[:, keep]
+    tols = np.array([tol_at(cond(x)) for x in fine])
+    # names from the first point: the roots assigned jointly to the in-vacuo modes (as
+    # the p-k branches start) carry the mode names, rigid-body ones their flight-
+    # dynamics names; the others are aerodynamic lag roots
+    M = structure.M
+    n_s = data.n_s
+    omega0, modes = _modes(structure, data.rigid_modes)
+    el = omega0[omega0 > 0]
+    w_low = 0.1 * float(el.min()) if el.size else 1.0
+    p_ref = 1j * omega0.astype(complex)
+    phi_ref = modes.astype(complex)
+    nr = len(data.rigid_modes)
+    if nr:  # rigid-body references: the fit's quasi-steady roots (A0 and slope at k = 0)
+        fc = cond(fine[0])
+        S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
+        Kq = structure.K - fc.q * np.asarray(fit.A0)[:n_s, :n_s]
+        Bq = structure.B - fc.q * data.b / fc.V * S
+        Mi = np.linalg.inv(M)
+        Aq = np.block([[np.zeros((n_s, n_s)), np.eye(n_s)], [-Mi @ Kq, -Mi @ Bq]])
+        lq, vq = np.linalg.eig(Aq)
+        up = lq.imag >= -1e-12 * (np.abs(lq) + w_low)
+        lq, vq = lq[up], vq[:n_s, up]
+        mq = _mac_matrix(phi_ref, vq, M)
+        dq = np.abs(lq[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + w_low)
+        cq = -mq + 0.1 * np.minimum(dq, 10.0) + (np.abs(lq) <= tols[0])[None, :]
+        rq, colq = linear_sum_assignment(cq)
+        for r, c in zip(rq, colq, strict=True):
+            if r < nr:
+                p_ref[r], phi_ref[:, r] = lq[c], vq[:, c]
+    lam0 = tracks[0]
+    mac = _mac_matrix(phi_ref, vec0[:n_s], M)
+    dist = np.abs(lam0[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + w_low)
+    cost = -mac + 0.1 * np.minimum(dist, 10.0)
+    rows, cols = linear_sum_assignment(cost)
+    names = ["aerodynamic lag"] * tracks.shape[1]
+    rigid_track = np.zeros(tracks.shape[1], dtype=bool)
+    for r, c in zip(rows, cols, strict=True):
+        if r < len(data.rigid_modes):
+            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tols[0])
+            rigid_track[c] = True
+        else:
+            names[c] = data.col_labels[int(np.argmax(np.abs(modes[:, r])))]
+    # roots unstable at the first point
+    unstable = []
+    fc0 = cond(fine[0])
+    for j in np.flatnonzero(tracks[0].real > tols[0]):
+        lam = tracks[0, j]
+        cause = _diagnose(lam, vec0[:, j], fit, structure, fc0, tols[0])
+        real = abs(lam.imag) <= tols[0]
+        k = abs(lam.imag) * data.b / fc0.V
+        if not real and k <= data.k[-1]:
+            raise ValueError(f"the first point of the sweep is already unstable (eigenvalue "
+                             f"{lam:.4g}, branch {names[j]!r}): {cause}")
+        unstable.append({"root": [float(lam.real), float(lam.imag)], "branch": names[j],
+                         "kind": "real" if real else "oscillatory", "cause": cause})
+        warnings.warn(f"state-space model unstable at the first point of the sweep: root "
+                      f"{lam:.4g} ({names[j]}): {cause}", RuntimeWarning, stacklevel=2)
+    started_unstable = tracks[0].real > tols[0]
+    vel = np.array([cond(x).V for x in fine])
+    qv = np.array([cond(x).q for x in fine])
     flutter = []
-    for j in range(n_b):
-        for i in range(len(conds) - 1):
+    for j in range(tracks.shape[1]):
+        if started_unstable[j]:
+            continue
+        for i in range(fine.size - 1):
             a, bb = tracks[i, j], tracks[i + 1, j]
-            if a.real <= 0 < bb.real and bb.imag > 1e-9:
-                xs = vel if rho is not None else qv
+            if not (abs(a.imag) > tols[i] and abs(bb.imag) > tols[i + 1]
+                    and a.real <= 0 < bb.real):
+                continue
 
-                def re_at(x, i=i, j=j, xs=xs):
-                    fc = FlightCondition(rho, x) if rho is not None else \
-                        FlightCondition.from_q(x, V)
-                    ev = eig_at(fc)
-                    t = (x - xs[i]) / (xs[i + 1] - xs[i])
-                    guess = tracks[i, j] + t * (tracks[i + 1, j] - tracks[i, j])
-                    return ev[np.argmin(np.abs(ev - guess))]
+            def re_at(x, i=i, j=j):
+                ev = eig_at(x)
+                t = (x - fine[i]) / (fine[i + 1] - fine[i])
+                guess = tracks[i, j] + t * (tracks[i + 1, j] - tracks[i, j])
+                return ev[np.argmin(np.abs(ev - guess))]
 
-                try:
-                    xf = brentq(lambda x: re_at(x).real, xs[i], xs[i + 1],
-                                xtol=1e-12 * xs[i + 1])
-                except ValueError:
-                    xf = xs[i] - a.real * (xs[i + 1] - xs[i]) / (bb.real - a.real)
-                lam = re_at(xf)
-                fc = FlightCondition(rho, xf) if rho is not None else FlightCondition.from_q(xf, V)
-                flutter.append(_point(fc.V, fc.q, lam.imag, data.b, j))
-                break
+            try:
+                xf = brentq(lambda x: re_at(x).real, fine[i], fine[i + 1],
+                            xtol=1e-12 * fine[i + 1])
+            except ValueError:
+                xf = fine[i] - a.real * (fine[i + 1] - fine[i]) / (bb.real - a.real)
+                warnings.warn(
+                    f"state space: the flutter point of branch {j} ({names[j]}) could not "
+                    f"be refined by a root solve; linear interpolation used",
+                    RuntimeWarning, stacklevel=2)
+            lam = re_at(xf)
+            fc = cond(xf)
+            ev, vv = eig_at(xf, vectors=True)
+            c = int(np.argmin(np.abs(ev - lam)))
+            mech, share = _mechanism(names[j], vv[:n_s, c], M, data, rigid_track[j])
+            pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, names[j], mech)
+            pt["rigid_share"] = share
+            flutter.append(pt)
     flutter.sort(key=lambda r: (r["dynamic_pressure"], r["speed"]))
-    return FlutterResult(method="statespace", velocities=vel, dynamic_pressures=qv,
-                         damping=damping, frequency=tracks.imag, roots=tracks,
-                         flutter=flutter, divergence=[], units=units, b=data.b)
+    div = []
+    for xd in _zero_crossings(n_unstable_real, fine):
+        fc = cond(xd)
+        div.append({"speed": fc.V, "dynamic_pressure": fc.q,
+                    "kind": "free" if data.rigid_modes else "static"})
+    absr = np.abs(tracks) + 1e-300
+    damping = tracks.real / absr
+    sel = where
+    return FlutterResult(method="statespace", velocities=vel[sel], dynamic_pressures=qv[sel],
+                         damping=damping[sel], frequency=np.abs(tracks[sel].imag),
+                         roots=tracks[sel], flutter=flutter, divergence=div, units=units,
+                         b=data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
+                         unstable_at_start=unstable)
 
 
 def compare_flutter(model: dict | None, baseline: dict | None) -> dict:
@@ -407,7 +873,9 @@ def compare_flutter(model: dict | None, baseline: dict | None) -> dict:
     ``100 (model - baseline) / baseline`` for q, V and omega."""
     if model is None or baseline is None:
         return {"dynamic_pressure_pct": None, "speed_pct": None, "frequency_pct": None}
+
     def pct(key):
         return 100.0 * (model[key] - baseline[key]) / baseline[key]
+
     return {"dynamic_pressure_pct": pct("dynamic_pressure"), "speed_pct": pct("speed"),
             "frequency_pct": pct("frequency_rad_s")}

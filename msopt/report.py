@@ -85,18 +85,36 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
         if fl is None:
             continue
         if not fl["flutter"]:
-            rows.append([name, "none in range", None, None, None])
+            rows.append([name, "none in range", None, None, None, None, None])
         for p in fl["flutter"]:
-            rows.append([name, p["speed"], p["dynamic_pressure"], p["frequency_hz"], p["k"]])
-    parts.append(_table(rows, ["method", "speed", "q", "frequency (Hz)", "k"]))
+            rows.append([name, p["speed"], p["dynamic_pressure"], p["frequency_hz"], p["k"],
+                         p.get("branch_name"), p.get("mechanism")])
+    parts.append(_table(rows, ["method", "speed", "q", "frequency (Hz)", "k", "branch",
+                               "mechanism"]))
+    rigid = t.get("rigid_modes") or []
+    if rigid:
+        pkn = (s["flutter"]["pk"] or {}).get("branch_names") or []
+        parts.append("<p>Rigid-body modes: " + ", ".join(html.escape(r) for r in rigid)
+                     + (("; p-k rigid-body branches at the first speed: "
+                         + ", ".join(html.escape(b) for b in pkn[: len(rigid)])) if pkn else "")
+                     + ".</p>")
+    for name in ("pk", "statespace"):
+        for u in (s["flutter"][name] or {}).get("unstable_at_start") or []:
+            parts.append(f'<p class="bad">{name}: root {u["root"][0]:.4g}{u["root"][1]:+.4g}i '
+                         f'({html.escape(u["branch"])}) is unstable at the first speed: '
+                         f'{html.escape(u["cause"])}</p>')
     e = s["flutter"]["error_pct"]
     if e.get("speed_pct") is not None:
         parts.append(f"<p>State-space model vs p-k: q {e['dynamic_pressure_pct']:+.3f} %, "
                      f"speed {e['speed_pct']:+.3f} %, frequency {e['frequency_pct']:+.3f} %"
                      f" (the paper's Fig. 8 measure).</p>")
-    pkd = (s["flutter"]["pk"] or {}).get("divergence") or []
-    if pkd:
-        parts.append(f"<p>Divergence (p-k, lowest): V = {pkd[0]['speed']:.6g}.</p>")
+    kinds = {"static": "static", "free": "free aircraft, in the sweep",
+             "restrained": "rigid-body modes restrained"}
+    drows = [[name, d["speed"], d["dynamic_pressure"], kinds.get(d["kind"], d["kind"])]
+             for name in ("pk", "statespace")
+             for d in (s["flutter"][name] or {}).get("divergence") or []]
+    if drows:
+        parts.append("<h3>Divergence</h3>" + _table(drows, ["method", "speed", "q", "kind"]))
     for key, title in (("figure_vg_vf", "V-g and V-f (p-k on the table)"),
                        ("figure_root_locus", "Root locus of the state-space model"),
                        ("figure_compare", "eps_t against lag states")):

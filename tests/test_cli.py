@@ -63,8 +63,15 @@ def test_bad_input_exits_nonzero_with_one_line(args, message):
     assert "Traceback" not in r.stderr
 
 
-def test_ha145b_without_k0_tolerance_explains():
-    r = run("fit", str(ha145b.PATH), "--k", ",".join(map(str, ha145b.K)), "--b", "65.616")
+def test_ha145b_op4_k0_rule_and_explanation_without_it():
+    """Nastran's k = 1e-6 is the k = 0 point by the default rule (k0_tol = 1e-3, reported);
+    with --k0-tol 0 the message names the point and the option."""
+    args = ("fit", str(ha145b.PATH), "--k", ",".join(map(str, ha145b.K)), "--b", "65.616")
+    r = run(*args, "--json")
+    assert r.returncode == 0, r.stderr
+    assert "k = 0 point: k[0] = 1e-06 (quasi-steady, within k0_tol)" in \
+        json.loads(r.stdout)["constraints"]
+    r = run(*args, "--k0-tol", "0")
     assert r.returncode == 2
     assert "no k = 0 point: k[0] = 1e-06" in r.stderr and "k0_tol" in r.stderr
 
@@ -91,7 +98,9 @@ def test_flutter_pk_json():
     assert out["method"] == "pk" and out["units"] == "ft,slug,s"
     f = out["flutter"][0]
     assert set(f) == {"speed", "dynamic_pressure", "frequency_rad_s", "frequency_hz", "k",
-                      "branch"}
+                      "branch", "branch_name", "mechanism", "rigid_share"}
+    assert f["branch_name"] == "alpha" and f["mechanism"] == "flutter (modes h, alpha)"
+    assert out["divergence"][0]["kind"] == "static"
     assert abs(f["speed"] - 173.26) < 0.2 and abs(out["divergence"][0]["speed"] - 353.55) < 0.4
 
 
