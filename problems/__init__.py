@@ -18,6 +18,7 @@ _PROBLEMS = {
     "goland_dlm": ("problems.goland", "load_dlm"),
     "roll_wing": ("problems.roll_wing", "load"),
     "fighter": ("problems.fighter", "load"),
+    "transport": ("problems.transport", "load"),
 }
 
 

@@ -12,13 +12,15 @@ from msopt.constraints import Constraints
 __all__ = ["load_cached", "rebuild_main"]
 
 
-def load_cached(path: Path, build):
-    """The problem from its cache ``path`` (written by :func:`rebuild_main`), else ``build()``."""
+def load_cached(path: Path, build, constraints: Constraints | None = None):
+    """The problem from its cache ``path`` (written by :func:`rebuild_main`), else
+    ``build()``, with the problem's recommended ``constraints`` (default ``Constraints()``)."""
     from msopt.io import read_npz
 
+    constraints = constraints if constraints is not None else Constraints()
     if not path.is_file():
-        return build()
-    return replace(read_npz(path), constraints=Constraints())
+        return replace(build(), constraints=constraints)
+    return replace(read_npz(path), constraints=constraints)
 
 
 def rebuild_main(path: Path, build, argv=None) -> None:

@@ -156,7 +156,7 @@ def build(k=K_PAPER, *, params: dict = PARAMS) -> Problem:
 
 
 def _labels(nm):
-    return ("rigid1", "rigid2") + tuple(f"mode{i + 1}" for i in range(2, nm))
+    return ("plunge", "pitch") + tuple(f"mode{i + 1}" for i in range(2, nm))
 
 
 CACHE = Path(__file__).with_name("fighter.npz")

@@ -27,7 +27,7 @@ REF = {
     "goland": {"pk": 136.98, "pk_tol": 1e-2, "ss_tol_pct": 2.0},
     # roll_wing: this project's own structure, p-k value recorded in test_problems.py
     "roll_wing": {"pk": 8028.4, "pk_tol": 1e-3, "ss_tol_pct": 2.0},
-    "fighter": {"pk": 282.65, "pk_tol": 1e-3, "ss_tol_pct": None},  # p-k only (see toml)
+    "fighter": {"pk": 282.65, "pk_tol": 1e-3, "ss_tol_pct": 1.0},
 }
 
 

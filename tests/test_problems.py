@@ -11,7 +11,7 @@ from problems import typical_section as ts
 
 def test_registry():
     assert problems.available() == ["typical_section", "typical_section_flap", "ha145b",
-                                    "goland", "goland_dlm", "roll_wing", "fighter"]
+                                    "goland", "goland_dlm", "roll_wing", "fighter", "transport"]
     for name in problems.available():
         p = problems.load(name)
         assert p.name == name and p.description and p.structure is not None and p.rho
