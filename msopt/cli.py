@@ -356,9 +356,8 @@ def _cmd_flutter(args) -> int:
     if problem.aero.rigid_modes:
         d = problem.aero
         print("rigid-body modes " + ", ".join(d.col_labels[i] for i in d.rigid_modes))
-        rigid = [nm for nm in res.branch_names[: len(d.rigid_modes)]] if res.method == "pk" \
-            else [nm for nm in res.branch_names if nm != "aerodynamic lag"][: len(d.rigid_modes)]
-        print("rigid-body branches " + ", ".join(rigid))
+        print("rigid-body branches " + ", ".join(res.branch_names[j]
+                                                 for j in res.rigid_branches))
     for u in res.unstable_at_start:
         print(f"unstable at the first speed: root {u['root'][0]:.4g}{u['root'][1]:+.4g}i "
               f"({u['branch']}): {u['cause']}")

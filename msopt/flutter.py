@@ -250,6 +250,8 @@ class FlutterResult:
     unstable_at_start : list of dict
         State space: roots unstable at the first point, with ``root``, ``kind`` and
         ``cause`` (a diagnosis and what to do).
+    rigid_branches : tuple of int
+        The branches that start from rigid-body modes.
     """
 
     method: str
@@ -265,6 +267,7 @@ class FlutterResult:
     branch_names: tuple = ()
     neutral_tol: float = NEUTRAL_TOL
     unstable_at_start: list = field(default_factory=list)
+    rigid_branches: tuple = ()
 
     def first(self) -> dict | None:
         """The lowest-speed flutter point, or None."""
@@ -274,6 +277,7 @@ class FlutterResult:
         """JSON-serialisable (``msopt flutter --json``)."""
         return {"method": self.method, "units": self.units, "flutter": self.flutter,
                 "divergence": self.divergence, "branch_names": list(self.branch_names),
+                "rigid_branches": [self.branch_names[j] for j in self.rigid_branches],
                 "unstable_at_start": self.unstable_at_start}
 
 
@@ -349,14 +353,16 @@ def _participation(phi, M, idx):
     return float(np.abs(e[list(idx)]).sum()) / tot if len(idx) else 0.0
 
 
-def _rigid_root_name(p, phi, M, data, tol):
-    """Flight-dynamics name of a rigid-body root from its dominant rigid coordinate."""
+def _rigid_root_name(p, phi, M, data, tol, mode):
+    """Flight-dynamics name of a rigid-body root: from its dominant rigid coordinate, or
+    for a neutral root from the rigid-body mode ``mode`` its branch starts from (the
+    eigenvectors of a repeated zero root are an arbitrary basis)."""
     R = list(data.rigid_modes)
     e = np.abs((phi.conj() * (M @ phi)).real)
     r = R[int(np.argmax(e[R]))]
     motion = motion_of(data.col_labels[r])
     if abs(p) <= tol:
-        return f"{data.col_labels[r]} (neutral)"
+        return f"{data.col_labels[mode]} (neutral)"
     osc = abs(p.imag) > tol
     if motion in SYMMETRIC_MOTIONS:
         return "short period" if osc else "short period (aperiodic)"
@@ -571,7 +577,8 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
     names = []
     for j in range(n):
         if j < len(R):
-            names.append(_rigid_root_name(roots[0, j], vecs[0, :, j], pk.M, data, tols[0]))
+            names.append(_rigid_root_name(roots[0, j], vecs[0, :, j], pk.M, data, tols[0],
+                                          R[j]))
         else:
             e = np.abs(pk.modes[:, j])
             names.append(data.col_labels[int(np.argmax(e))])
@@ -620,7 +627,8 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
     return FlutterResult(method="pk", velocities=v, dynamic_pressures=0.5 * rho * v**2,
                          damping=g[sel], frequency=roots[sel].imag, roots=roots[sel],
                          flutter=flutter, divergence=div, units=units, b=data.b,
-                         branch_names=tuple(names), neutral_tol=neutral_tol)
+                         branch_names=tuple(names), neutral_tol=neutral_tol,
+                         rigid_branches=tuple(range(len(R))))
 
 
 def _diagnose(lam, vec, fit, structure, fc, tol):
@@ -797,7 +805,8 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     rigid_track = np.zeros(tracks.shape[1], dtype=bool)
     for r, c in zip(rows, cols, strict=True):
         if r < len(data.rigid_modes):
-            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tols[0])
+            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tols[0],
+                                        data.rigid_modes[r])
             rigid_track[c] = True
         else:
             names[c] = data.col_labels[int(np.argmax(np.abs(modes[:, r])))]
@@ -865,7 +874,8 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
                          damping=damping[sel], frequency=np.abs(tracks[sel].imag),
                          roots=tracks[sel], flutter=flutter, divergence=div, units=units,
                          b=data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
-                         unstable_at_start=unstable)
+                         unstable_at_start=unstable,
+                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)))
 
 
 def compare_flutter(model: dict | None, baseline: dict | None) -> dict:

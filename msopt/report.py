@@ -93,10 +93,10 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
                                "mechanism"]))
     rigid = t.get("rigid_modes") or []
     if rigid:
-        pkn = (s["flutter"]["pk"] or {}).get("branch_names") or []
+        pkn = (s["flutter"]["pk"] or {}).get("rigid_branches") or []
         parts.append("<p>Rigid-body modes: " + ", ".join(html.escape(r) for r in rigid)
                      + (("; p-k rigid-body branches at the first speed: "
-                         + ", ".join(html.escape(b) for b in pkn[: len(rigid)])) if pkn else "")
+                         + ", ".join(html.escape(b) for b in pkn)) if pkn else "")
                      + ".</p>")
     for name in ("pk", "statespace"):
         for u in (s["flutter"][name] or {}).get("unstable_at_start") or []:

@@ -164,10 +164,8 @@ def test_warm_start_extends_D():
     r3 = -np.geomspace(0.05, 1.0, 3)
     first = fit_als(p.aero, roots=r3, constraints=p.constraints, max_iter=2000, rtol=1e-9)
     r6 = np.r_[r3, -0.07, -0.2, -0.6]
-    with pytest.warns(RuntimeWarning, match="max_iter"):
-        warm = fit_als(p.aero, roots=r6, D0=first.D, constraints=p.constraints, max_iter=1)
-    with pytest.warns(RuntimeWarning, match="max_iter"):
-        cold = fit_als(p.aero, roots=r6, constraints=p.constraints, max_iter=1)
+    warm = fit_als(p.aero, roots=r6, D0=first.D, constraints=p.constraints, max_iter=1)
+    cold = fit_als(p.aero, roots=r6, constraints=p.constraints, max_iter=1)
     # one cycle from the warm start is already below the 3-root optimum and the cold start
     assert warm.history[0] < first.eps_total < cold.history[0]
     with pytest.raises(ValueError, match=r"D0 must have shape \(10, m0\) with m0 <= m = 6"):
@@ -199,8 +197,11 @@ def test_roots_or_lags_exactly_one():
     np.testing.assert_allclose(res.roots, [-0.1, -2.0 * np.sqrt(0.05), -2.0])
 
 
-def test_max_iter_reached_warns_and_flags():
+def test_cycle_cap_is_a_normal_stop_that_says_why():
     p = problems.load("ha145b")
-    with pytest.warns(RuntimeWarning, match="max_iter = 3 cycles reached.*Hint"):
-        res = fit_als(p.aero, lags=6, constraints=p.constraints, max_iter=3)
-    assert not res.success and res.nit == 3
+    res = fit_als(p.aero, lags=6, constraints=p.constraints, max_iter=3)
+    assert res.success and res.status == "cycle cap" and res.nit == 3
+    assert "stopped at the cycle cap max_iter = 3" in res.message
+    assert "still improving by" in res.message and "fit_nlp" in res.message
+    full = fit_als(p.aero, lags=6, constraints=p.constraints, max_iter=20000, rtol=1e-7)
+    assert full.status == "converged" and full.eps_total < res.eps_total

@@ -28,6 +28,9 @@ REF = {
     # roll_wing: this project's own structure, p-k value recorded in test_problems.py
     "roll_wing": {"pk": 8028.4, "pk_tol": 1e-3, "ss_tol_pct": 2.0},
     "fighter": {"pk": 282.65, "pk_tol": 1e-3, "ss_tol_pct": 1.0},
+    # transport: this project's own structure, p-k recorded in test_transport.py (checked
+    # there against an independent k-method)
+    "transport": {"pk": 256.77, "pk_tol": 1e-3, "ss_tol_pct": 1.0},
 }
 
 

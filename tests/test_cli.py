@@ -121,3 +121,23 @@ def test_flutter_bad_input():
     assert r.returncode == 2 and "already unstable" in r.stderr
     r = run("flutter", "typical_section", "--velocities", "200:300")
     assert r.returncode == 2 and "expected V1:V2:N" in r.stderr
+
+
+def test_transport_nlp_fit_then_statespace_flutter(tmp_path):
+    """The free-free transport from the command line with the defaults: a free-root NLP
+    fit with 10 lag states, then its state-space flutter within 1 % of p-k on the table,
+    and no root above the neutral tolerance at the lowest speed."""
+    fit = tmp_path / "fit.npz"
+    r = run("fit", "transport", "--method", "nlp", "--free-roots", "--lags", "10",
+            "--out", str(fit), "--json")
+    assert r.returncode == 0, r.stderr
+    r = run("flutter", "transport", "--model", str(fit), "--method", "statespace", "--json")
+    assert r.returncode == 0, r.stderr
+    ss = json.loads(r.stdout)
+    pk = json.loads(run("flutter", "transport", "--json").stdout)
+    a, b = ss["flutter"][0], pk["flutter"][0]
+    assert abs(a["speed"] / b["speed"] - 1) < 0.01
+    assert abs(a["frequency_rad_s"] / b["frequency_rad_s"] - 1) < 0.01
+    assert ss["unstable_at_start"] == []
+    assert pk["rigid_branches"] == ["plunge (neutral)", "short period", "lateral (neutral)",
+                                    "roll subsidence", "Dutch roll"]

@@ -57,10 +57,9 @@ def test_fixed_roots_leave_the_als_plateau_on_ha145b():
 
     p = problems.load("ha145b")
     r6 = -np.geomspace(0.05, 1.0, 6)
-    with pytest.warns(RuntimeWarning, match="max_iter = 300 cycles reached"):
-        ws = fit_als(p.aero, roots=r6, constraints=p.constraints, D0=default_D(10, 6),
-                     max_iter=300, rtol=1e-10)  # the paper's initial D: its basin holds
-        # the optimum below
+    ws = fit_als(p.aero, roots=r6, constraints=p.constraints, D0=default_D(10, 6),
+                 max_iter=300, rtol=1e-10)  # the paper's initial D: its basin holds the
+    assert ws.status == "cycle cap"  # optimum below
     res = fit_nlp(p.aero, roots=r6, constraints=p.constraints, warm_start=ws)
     assert res.success, res.message
     assert res.warm_start_eps > 0.1538

@@ -4,12 +4,12 @@ from ._common import check_roots, default_roots
 from .als import default_D, fit_als, initial_D
 from .custom import A2Bound, Custom, MatchAt, RootBounds, SlopeAtZero, SymbolicApproximation
 from .nlp import NLPSettings, default_root_bounds, fit_nlp
-from .result import FitResult, evaluate_approximation, fit_errors
+from .result import FitResult, evaluate_approximation, fit_errors, slope_at_zero
 from .roger import fit_roger
 
 __all__ = [
     "FitResult", "fit_als", "fit_roger", "fit_nlp", "NLPSettings", "default_D", "initial_D",
     "default_roots", "default_root_bounds", "check_roots", "evaluate_approximation",
-    "fit_errors", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
+    "fit_errors", "slope_at_zero", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
     "SymbolicApproximation",
 ]

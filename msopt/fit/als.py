@@ -133,8 +133,11 @@ def fit_als(
     Returns
     -------
     FitResult
-        ``history`` holds eps_t after each cycle (the paper's Fig. 2);
-        ``success`` is False when ``max_iter`` was reached first.
+        ``history`` holds eps_t after each cycle (the paper's Fig. 2); ``status`` is
+        ``"converged"`` (the rtol rule), ``"cycle cap"`` (``max_iter`` cycles: a valid
+        fit on the slow tail, ``success`` stays True and the message gives the rate of
+        improvement) or ``"ill-conditioned"`` (eps_t rose in a cycle: ``success`` is
+        False, with a RuntimeWarning).
 
     Examples
     --------
@@ -172,6 +175,7 @@ def fit_als(
             D = D[:, order]
 
     sys = build_term_system(data, table, W, R)
+    floor = 1e-10 * float(np.sqrt(np.sum((W * np.abs(data.Q)) ** 2)))  # round-off of eps_t
     history: list[float] = []
     converged = False
     increased = 0.0
@@ -183,7 +187,7 @@ def fit_als(
         eps = sys.eps_total(lag_products(D, E))
         if history:
             prev = history[-1]
-            if eps > prev:
+            if eps > prev and eps - prev > floor:
                 increased = max(increased, (eps - prev) / prev)
             if prev - eps <= rtol * prev:
                 history.append(eps)
@@ -195,21 +199,28 @@ def fit_als(
     v = lag_products(D, E)
     a = sys.coefficients(v)
     if converged:
+        status = "converged"
         msg = f"converged: relative improvement of eps_t below rtol = {rtol:g} after {nit} cycles"
     else:
+        status = "cycle cap"
+        tail = history[-min(11, nit):]
+        rate = (tail[0] - tail[-1]) / (tail[0] * max(len(tail) - 1, 1)) if len(tail) > 1 else 0.0
         msg = (
-            f"max_iter = {max_iter} cycles reached before the relative improvement of eps_t fell "
-            f"below rtol = {rtol:g}. Hint: raise max_iter, warm-start with D0, or use the joint "
-            f"NLP, which does not stall on ALS plateaus"
+            f"stopped at the cycle cap max_iter = {max_iter} with eps_t = {history[-1]:.6g}, "
+            f"still improving by {rate:.2g} per cycle (relative, last {len(tail) - 1} cycles): "
+            f"the normal slow tail of alternating least squares. Raise max_iter, or refine "
+            f"with the joint NLP (fit_nlp), which does not stall on ALS plateaus"
         )
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
     if increased > 1e-8:
+        status = "ill-conditioned"
         msg += (
             f"; eps_t increased by {increased:.2e} (relative) in a cycle: the least-squares "
             f"problems are ill-conditioned (too many roots for the data?)"
         )
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=a[..., 0], A1=a[..., 1],
         A2=a[..., 2], D=D, E=E, R=R, roots=R, method="als", history=history,
-        success=converged, message=msg, nit=nit, time_s=time.perf_counter() - t0,
+        success=status != "ill-conditioned", message=msg, nit=nit,
+        time_s=time.perf_counter() - t0, status=status,
     )

@@ -720,7 +720,7 @@ def fit_nlp(
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=A0, A1=A1, A2=A2, D=D, E=E, R=R,
         roots=R, method="nlp", history=[], success=best["ok"], message=msg,
-        nit=ipopt["iterations"], time_s=time.perf_counter() - t0,
+        nit=ipopt["iterations"], time_s=time.perf_counter() - t0, status=best["status"],
         solver_status=best["status"], ipopt=ipopt, starts=records,
         extra_violations=best["extra_v"], warm_start_eps=float(best["ws"].eps_total),
         free_roots=bool(free_roots), best_start=int(best["start"]),

@@ -115,7 +115,7 @@ def constraint_violations(data: AeroData, table: ConstraintTable, Qfit, A2, *,
 _ARRAYS = ("A0", "A1", "A2", "D", "E", "R", "roots", "weights", "history",
            "column_errors", "term_errors")
 _SCALARS = ("method", "weighting", "eps_total", "max_constraint_violation", "success",
-            "message", "nit", "time_s", "n_lag_states")
+            "status", "message", "nit", "time_s", "n_lag_states")
 
 
 class FitResult(OptimizeResult):
@@ -149,6 +149,9 @@ class FitResult(OptimizeResult):
     history : ndarray
         ``eps_total`` after each D -> E -> D cycle (ALS) or empty.
     success : bool
+    status : str
+        Why the fit stopped: ALS ``"converged"``, ``"cycle cap"`` or
+        ``"ill-conditioned"``; the NLP's Ipopt return status; Roger ``"solved"``.
     message : str
     nit : int
         Iterations (cycles for ALS).
@@ -188,6 +191,7 @@ class FitResult(OptimizeResult):
             "max_constraint_violation": float(self.max_constraint_violation),
             "constraint_violations": {k: float(v) for k, v in self.constraint_violations.items()},
             "success": bool(self.success),
+            "status": str(self.get("status", "")),
             "message": str(self.message),
             "iterations": int(self.nit),
             "time_s": float(self.time_s),
@@ -199,7 +203,7 @@ class FitResult(OptimizeResult):
 
         path = Path(path)
         arrays = {name: np.asarray(self[name]) for name in _ARRAYS}
-        meta = {name: self[name] for name in _SCALARS}
+        meta = {name: self.get(name, "") for name in _SCALARS}
         meta["success"] = bool(meta["success"])
         meta["nit"] = int(meta["nit"])
         meta["n_lag_states"] = int(meta["n_lag_states"])
@@ -253,7 +257,7 @@ class FitResult(OptimizeResult):
 def finish_result(
     *, data: AeroData, table: ConstraintTable, W: np.ndarray, weighting: str,
     A0, A1, A2, D, E, R, roots, method: str, history, success: bool, message: str,
-    nit: int, time_s: float, **extra,
+    nit: int, time_s: float, status: str = "", **extra,
 ) -> FitResult:
     """Assemble a :class:`FitResult`, computing the errors from the matrices."""
     Qfit = evaluate_approximation(A0, A1, A2, D, E, R, data.k)
@@ -266,7 +270,8 @@ def finish_result(
         weighting=weighting, weights=W, eps_total=err["eps_total"],
         column_errors=err["column_errors"], term_errors=err["term_errors"],
         constraint_violations=viol, max_constraint_violation=max(viol.values()),
-        history=np.asarray(history, dtype=float), success=bool(success), message=message,
+        history=np.asarray(history, dtype=float), success=bool(success), status=status,
+        message=message,
         nit=int(nit), time_s=float(time_s), data=data, constraints=table, extra={},
     )
     res.update(extra)

@@ -65,5 +65,6 @@ def fit_roger(
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=a[..., 0], A1=a[..., 1],
         A2=a[..., 2], D=D, E=E, R=Rx, roots=R, method="roger", history=[], success=True,
-        message=msg, nit=1, time_s=time.perf_counter() - t0, lag_coefficients=lagc,
+        message=msg, nit=1, time_s=time.perf_counter() - t0, status="solved",
+        lag_coefficients=lagc,
     )
