@@ -283,7 +283,8 @@ def ase_model(
     Parameters
     ----------
     fit : FitResult
-        Any minimum-state, NLP or Roger fit (Roger's has ``m * n_cols`` lag states).
+        Any minimum-state, NLP or Roger fit (Roger's has ``m * min(n_rows, n_cols)``
+        lag states).
     structure : Structure
         ``M, B, K`` and, with control surfaces, ``Msc`` (and ``Mcc`` for hinge rows).
     flight : FlightCondition

@@ -64,8 +64,11 @@ def _parser() -> argparse.ArgumentParser:
                         help="accept a first k <= this value as the k = 0 point (e.g. 1e-5 "
                              "for Nastran's 1e-6)")
     common.add_argument("--a2-zero", action="store_true", help="A2 = 0 on every term")
-    common.add_argument("--max-iter", type=int, default=500,
-                        help="ALS cycle cap (default 500)")
+    common.add_argument("--max-cycles", type=int,
+                        help="ALS cycle cap (D -> E -> D cycles; default 500, and 300 for "
+                             "the NLP's ALS warm start)")
+    common.add_argument("--max-iter", type=int,
+                        help="NLP: Ipopt iteration cap per start (default 3000)")
     common.add_argument("--starts", type=int, default=1,
                         help="free-root NLP: number of starts (default 1)")
     common.add_argument("--seed", type=int, default=0,
@@ -86,7 +89,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     f.add_argument("--method", choices=("als", "roger", "nlp"), default="als",
                    help="als: minimum-state alternating least squares (default); "
-                        "roger: Roger's form (m * n_cols lag states); "
+                        "roger: Roger's form (m * min(n_rows, n_cols) lag states); "
                         "nlp: joint CasADi/Ipopt fit warm-started by ALS")
     g = f.add_mutually_exclusive_group()
     g.add_argument("--lags", type=int, help="number of roots (default 4)")
@@ -94,8 +97,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma-separated negative roots; write --roots=-0.1,-0.5 (with =)")
     f.add_argument("--free-roots", action="store_true",
                    help="nlp: optimize the roots within [-2 k_max, -0.01 k_min]")
-    f.add_argument("--rtol", type=float, default=1e-7,
-                   help="ALS relative-improvement tolerance (default 1e-7)")
+    f.add_argument("--rtol", type=float,
+                   help="als: relative-improvement tolerance of the cycles (default 1e-7)")
     f.add_argument("--out", help="write the fit to this .npz file")
 
     c = sub.add_parser(
@@ -109,6 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--methods", default="roger,als,nlp_fixed,nlp_free",
                    help="comma-separated subset of roger,als,nlp_fixed,nlp_free")
     c.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
+    c.add_argument("--quiet", action="store_true", help="no progress output on stderr")
     fl = sub.add_parser(
         "flutter",
         help="flutter by the p-k method on the table or from the state-space model",
@@ -219,13 +223,21 @@ def _cmd_fit(args) -> int:
         lags = None
     if args.method != "nlp" and (args.free_roots or args.starts != 1):
         raise ValueError("--free-roots and --starts apply to --method nlp only")
+    if args.method != "nlp" and args.max_iter is not None:
+        raise ValueError("--max-iter is the Ipopt iteration cap of --method nlp; the ALS "
+                         "cycle cap is --max-cycles")
+    if args.method != "als" and args.rtol is not None:
+        raise ValueError("--rtol applies to --method als (the NLP stops on Ipopt's tol)")
+    if args.method == "roger" and args.max_cycles is not None:
+        raise ValueError("--max-cycles applies to --method als and nlp (its warm start)")
     weighting = _weighting(args, problem)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if args.method == "als":
             res = fit_als(
                 problem.aero, roots=roots, lags=lags, constraints=cons,
-                weighting=weighting, max_iter=args.max_iter, rtol=args.rtol,
+                weighting=weighting, max_iter=args.max_cycles or 500,
+                rtol=1e-7 if args.rtol is None else args.rtol,
             )
         elif args.method == "roger":
             res = fit_roger(
@@ -235,7 +247,7 @@ def _cmd_fit(args) -> int:
             res = fit_nlp(
                 problem.aero, roots=roots, lags=lags, constraints=cons,
                 weighting=weighting, free_roots=args.free_roots, starts=args.starts,
-                seed=args.seed,
+                seed=args.seed, settings=_nlp_settings(args),
             )
     for w in caught:
         print(f"msopt: warning: {w.message}", file=sys.stderr)
@@ -257,6 +269,12 @@ def _cmd_fit(args) -> int:
     print(f"method        {res.method}   weighting {res.weighting}")
     print(f"lag states    {res.n_lag_states}")
     print(f"roots         {np.array2string(res.roots, precision=5, separator=', ')}")
+    if res.get("root_activity"):
+        active = [f"{r:.5g}: {a}" for r, a in zip(res.roots, res.root_activity, strict=True)
+                  if a != "free"]
+        lo, hi = res.root_bounds
+        print(f"root bounds   [{lo:g}, {hi:g}]; on a bound or the minimum gap: "
+              + ("; ".join(active) if active else "none"))
     for line in out["constraints"]:
         print(f"constraints   {line}")
     print(f"eps_t         {res.eps_total:.6g}   (Eq. 30)")
@@ -277,11 +295,16 @@ def _cmd_compare(args) -> int:
     problem = _load(args)
     cons = _constraints(args, problem)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    show = _progress(args.quiet, "msopt compare")
     res = compare(
         problem.aero, lags=args.lags, constraints=cons, weighting=_weighting(args, problem),
         target=args.target, methods=methods, starts=args.starts, seed=args.seed,
-        als_max_iter=args.max_iter, jobs=args.jobs,
+        als_max_iter=args.max_cycles or 500, jobs=args.jobs, settings=_nlp_settings(args),
+        callback=lambda i, n, rows: show(
+            f"m = {rows[0]['m']} done ({i}/{n}): " + ", ".join(
+                f"{r['method']} {r['eps_total']:.4g}" for r in rows)),
     )
+    _progress_end(args.quiet)
     if args.json:
         out = res.to_dict()
         out["source"] = str(args.source)
@@ -375,7 +398,24 @@ def _cmd_flutter(args) -> int:
     return 0
 
 
-def _progress(quiet: bool):
+def _nlp_settings(args):
+    """NLPSettings from the command line (--max-cycles: the cycles of the ALS warm start)."""
+    from .fit import NLPSettings
+
+    kw = {}
+    if args.max_cycles is not None:
+        kw["warm_start_iter"] = args.max_cycles
+    if args.max_iter is not None:
+        kw["max_iter"] = args.max_iter
+    return NLPSettings(**kw)
+
+
+def _progress_end(quiet: bool):
+    if not quiet and sys.stderr.isatty():
+        sys.stderr.write("\n")
+
+
+def _progress(quiet: bool, prefix: str = "msopt build"):
     """Progress on stderr: a rewriting status line on a terminal, log lines otherwise."""
     if quiet:
         return lambda msg: None
@@ -389,7 +429,7 @@ def _progress(quiet: bool):
             sys.stderr.write(f"\r[{bar}] {msg[:70]:70s}")
             sys.stderr.flush()
         else:
-            print(f"msopt build: {msg}", file=sys.stderr, flush=True)
+            print(f"{prefix}: {msg}", file=sys.stderr, flush=True)
 
     return show
 

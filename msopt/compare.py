@@ -2,7 +2,7 @@
 
 For each number of roots m the sweep fits, with the same constraints and weights:
 
-* ``roger``: Roger's form with the default roots (``m * n_cols`` lag states);
+* ``roger``: Roger's form with the default roots (``m * min(n_rows, n_cols)`` lag states);
 * ``als``: minimum-state alternating least squares with the default roots;
 * ``nlp_fixed``: the joint NLP with the ALS roots fixed;
 * ``nlp_free``: the joint NLP with free roots (seeded multi-start).
@@ -137,6 +137,7 @@ def compare(
     als_max_iter: int = 500,
     executor=None,
     jobs: int | None = None,
+    callback=None,
 ) -> ComparisonResult:
     """Sweep the number of roots and compare the fitting methods.
 
@@ -152,6 +153,7 @@ def compare(
     methods : sequence of str
         Any of :data:`METHODS`.
     settings : NLPSettings, optional
+        Settings of both NLP fits (``max_iter`` is their Ipopt iteration cap).
     starts, seed
         Multi-start of the free-root NLP.
     als_max_iter : int
@@ -161,6 +163,9 @@ def compare(
         (``jobs=1``: in this process).
     jobs : int, optional
         Workers of the default pool (default: the number of CPUs, at most len(lags)).
+    callback : callable, optional
+        Called as ``callback(i, n, rows)`` when the i-th of the n values of m is done
+        (in the order of ``lags``), with its rows, e.g. for progress output.
 
     Returns
     -------
@@ -188,7 +193,12 @@ def compare(
                             seed, als_max_iter, tuple(methods))
             for m in lags
         ]
-        rows = [row for f in futures for row in f.result()]
+        rows = []
+        for i, f in enumerate(futures):
+            done = f.result()
+            rows.extend(done)
+            if callback is not None:
+                callback(i + 1, len(futures), done)
     finally:
         if own:
             executor.shutdown()

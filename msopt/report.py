@@ -62,7 +62,12 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
          ["success", fit["success"]], ["time (s)", fit["time_s"]]],
         ["quantity", "value"]))
     parts.append(f"<p{ok}>{html.escape(fit['message'])}</p>")
-    parts.append("<p>Roots: " + ", ".join(f"{r:.5g}" for r in fit["roots"]) + "</p>")
+    act = fit.get("root_activity") or []
+    if act:
+        parts.append(_table([[f"{r:.5g}", a] for r, a in zip(fit["roots"], act, strict=True)],
+                            ["free root", "constraint it sits on"]))
+    else:
+        parts.append("<p>Roots: " + ", ".join(f"{r:.5g}" for r in fit["roots"]) + "</p>")
     parts.append("<p>Constraints: " + "; ".join(html.escape(c) for c in s["constraints"])
                  + "</p>")
     for key, title in (("figure_fit_curves", "Fitted curves of the most important terms "

@@ -141,3 +141,33 @@ def test_transport_nlp_fit_then_statespace_flutter(tmp_path):
     assert ss["unstable_at_start"] == []
     assert pk["rigid_branches"] == ["plunge (neutral)", "short period", "lateral (neutral)",
                                     "roll subsidence", "Dutch roll"]
+
+
+def test_max_iter_reaches_the_nlp_and_max_cycles_the_als():
+    """--max-iter caps Ipopt (and only applies to the NLP); --max-cycles caps ALS."""
+    base = ("fit", "ha145b", "--lags", "6", "--json")
+    capped = json.loads(run(*base, "--method", "nlp", "--free-roots", "--max-iter", "5").stdout)
+    assert capped["solver_status"] == "Maximum_Iterations_Exceeded"
+    assert capped["iterations"] == 5 and not capped["success"]
+    assert capped["max_constraint_violation"] < 1e-9  # the capped point, made feasible
+    full = json.loads(run(*base, "--method", "nlp", "--free-roots").stdout)
+    assert full["solver_status"] == "Solve_Succeeded" and full["eps_total"] < capped["eps_total"]
+    assert any(a != "free" for a in full["root_activity"])
+    als = json.loads(run(*base, "--max-cycles", "7").stdout)
+    assert als["iterations"] == 7 and als["status"] == "cycle cap" and als["success"]
+    r = run("fit", "ha145b", "--lags", "6", "--max-iter", "5")
+    assert r.returncode == 2 and "--max-cycles" in r.stderr
+    r = run("fit", "ha145b", "--lags", "6", "--method", "nlp", "--rtol", "1e-3")
+    assert r.returncode == 2 and "--rtol applies to --method als" in r.stderr
+
+
+def test_compare_shows_progress_and_honours_max_iter():
+    r = run("compare", "typical_section", "--lags", "2,3", "--jobs", "1", "--methods",
+            "als,nlp_free", "--max-iter", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    assert "m = 2 done (1/2)" in r.stderr and "m = 3 done (2/2)" in r.stderr
+    rows = json.loads(r.stdout)["rows"]
+    assert all("Maximum_Iterations_Exceeded" in x["message"] or "Solve_Succeeded" in x["message"]
+               for x in rows if x["method"] == "nlp_free")
+    q = run("compare", "typical_section", "--lags", "2", "--jobs", "1", "--quiet")
+    assert q.returncode == 0 and q.stderr == ""

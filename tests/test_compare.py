@@ -21,7 +21,7 @@ def test_rows_and_lag_state_counts(sweep):
     assert [(r["m"], r["method"]) for r in sweep.rows[:4]] == [
         (2, "roger"), (2, "als"), (2, "nlp_fixed"), (2, "nlp_free")]
     for r in sweep.table("roger"):
-        assert r["n_lag_states"] == 3 * r["m"]  # m * n_cols
+        assert r["n_lag_states"] == 2 * r["m"]  # m * min(n_rows, n_cols): 2 rows, 3 columns
     for mth in ("als", "nlp_fixed", "nlp_free"):
         assert [r["n_lag_states"] for r in sweep.table(mth)] == [2, 3, 4]
 

@@ -200,7 +200,8 @@ def test_infeasible_constraints_fail_cleanly(section):
         res = fit_nlp(section, lags=3, extra=bad)
     assert not res.success
     assert "infeasible" in res.message.lower()
-    assert res.extra_violations["clash"] > 0.5
+    # the targets 1.0 and [2, 3] are 1.0 apart: the violations share that gap
+    assert sum(res.extra_violations.values()) == pytest.approx(1.0, abs=1e-3)
 
 
 @pytest.mark.parametrize(
@@ -261,7 +262,7 @@ def test_structured_hessian_equals_automatic_differentiation(name, free):
     if free:
         x[b.slices["R"]] = roots
     lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", b.g.shape[0])
-    lag = lf * b.obj_raw / 3.0 + ca.dot(lg, b.g)
+    lag = lf * b.obj_raw / 3.0 + ca.dot(lg, b.g_scaled)  # Ipopt sees the scaled g
     ad = ca.Function("h", [b.x, lf, lg], [ca.triu(ca.hessian(lag, b.x)[0])])
     Ha = np.array(ad(x, 0.7, lam).full())
     Hs = np.array(ca.DM(H(x, np.zeros(0), 0.7, lam)).full())
@@ -271,3 +272,35 @@ def test_structured_hessian_equals_automatic_differentiation(name, free):
     c = fit_nlp(p.aero, roots=roots, constraints=p.constraints, free_roots=free,
                 settings=NLPSettings(hessian="ad"))
     assert a.eps_total == pytest.approx(c.eps_total, rel=1e-6)
+
+
+def test_root_activity_and_starts_inside_the_table():
+    """Roots on a bound or on the minimum gap are reported; the random starts lie within
+    the tabulated non-zero reduced frequencies (HA145B: 0.001 to 1, the 1e-6 point being
+    k = 0)."""
+    from msopt.fit import root_activity
+
+    assert root_activity([-0.1, -0.15, -0.5, -2.0], -2.0, -1e-3, 0.5) == [
+        "gap to next", "gap to previous", "free", "lower bound"]
+    assert root_activity([-1e-3], -2.0, -1e-3, 0.5) == ["upper bound"]
+    p = problems.load("ha145b")
+    res = fit_nlp(p.aero, lags=6, constraints=p.constraints, free_roots=True, starts=4, seed=3)
+    assert len(res.root_activity) == 6 and res.root_bounds == (-2.0, -1e-5)
+    for rec in res.starts[1:]:
+        r = -np.asarray(rec["initial_roots"])
+        assert r.min() >= 0.001 * (1 - 1e-12) and r.max() <= 1.0 * (1 + 1e-12)
+        assert np.all(r[1:] >= 1.5 * r[:-1] * (1 - 1e-12))
+
+
+def test_capped_runs_keep_their_progress_and_repeat_exactly():
+    """A run stopped at the iteration cap returns its own point made feasible (not the
+    warm start), and the same inputs give the same numbers."""
+    p = problems.load("ha145b")
+    s = NLPSettings(max_iter=60)
+    with pytest.warns(RuntimeWarning, match="not converged"):
+        a = fit_nlp(p.aero, lags=8, constraints=p.constraints, free_roots=True, settings=s)
+    with pytest.warns(RuntimeWarning, match="not converged"):
+        b = fit_nlp(p.aero, lags=8, constraints=p.constraints, free_roots=True, settings=s)
+    assert not a.success and a.solver_status == "Maximum_Iterations_Exceeded"
+    assert a.eps_total < a.warm_start_eps and a.max_constraint_violation < 1e-9
+    assert a.eps_total == b.eps_total and np.array_equal(a.roots, b.roots)

@@ -24,7 +24,7 @@ def test_recovers_exact_roger_table_and_counts_states():
     d, roots, A = roger_table()
     res = fit_roger(d, roots=roots, constraints=Constraints(kf=1.0, kg=1.0))
     assert res.eps_total < 1e-10
-    assert res.n_lag_states == 3 * 3  # m * n_cols
+    assert res.n_lag_states == 3 * 3  # m * min(n_rows, n_cols), a square table
     np.testing.assert_allclose(res.lag_coefficients, A[3:], atol=1e-9)
     np.testing.assert_allclose(res.A2, A[2], atol=1e-9)
     # the minimum-state realization (D, E, repeated R) evaluates the same
@@ -60,3 +60,29 @@ def test_roger_rejects_bad_roots():
     d, _, _ = roger_table()
     with pytest.raises(ValueError, match="strictly negative"):
         fit_roger(d, roots=[0.5])
+
+
+@pytest.mark.parametrize("realization, n_lag", [("auto", 3 * 2), ("rows", 3 * 2),
+                                                ("columns", 3 * 3)])
+def test_roger_realizations_by_rows_and_columns(realization, n_lag):
+    """The typical section with its gust column (2 rows, 3 columns): by rows m n_rows lag
+    states (the default, fewer), by columns m n_cols; both evaluate to the same Q~ and
+    their state-space models reproduce it (frequency-response identity to round-off)."""
+    from msopt.ase import FlightCondition, ase_model, direct_response
+
+    p = problems.load("typical_section")
+    d = p.aero
+    res = fit_roger(d, lags=3, constraints=p.constraints, realization=realization)
+    ref = fit_roger(d, lags=3, constraints=p.constraints, realization="columns")
+    assert res.n_lag_states == n_lag
+    np.testing.assert_allclose(res.evaluate([0.0, 0.3, 1.7]), ref.evaluate([0.0, 0.3, 1.7]),
+                               rtol=1e-12, atol=1e-12)
+    fl = FlightCondition(p.rho, 150.0)
+    model = ase_model(res, p.structure, fl, modal_outputs=True)
+    om = np.array([0.5, 20.0, 80.0, 300.0])
+    G = model.signal_response(om)
+    Gd = direct_response(lambda k: res.evaluate([k])[0], p.structure, fl, om, b=d.b,
+                         n_s=d.n_s, n_c=d.n_c, n_g=d.n_g, n_h=d.n_h, modal_outputs=True)
+    assert np.abs(G - Gd).max() <= 1e-10 * np.abs(Gd).max()
+    with pytest.raises(ValueError, match="realization must be"):
+        fit_roger(d, lags=3, realization="diagonal")

@@ -562,9 +562,12 @@ def test_cache_equals_rebuild(prob):
     """The cached transport.npz (python -m problems.transport --rebuild) equals a fresh
     build (about 7 s)."""
     fresh = tr.build()
-    np.testing.assert_allclose(prob.aero.Q, fresh.aero.Q, rtol=1e-12, atol=1e-12)
+    # to the summation order of multi-threaded BLAS (about 3e-11 of the largest entry
+    # between one and two threads: 420-panel inverses and the modal eigenproblem)
+    scale = np.abs(prob.aero.Q).max()
+    np.testing.assert_allclose(prob.aero.Q, fresh.aero.Q, rtol=0, atol=1e-9 * scale)
     np.testing.assert_array_equal(prob.aero.k, fresh.aero.k)
-    np.testing.assert_allclose(prob.structure.K, fresh.structure.K, rtol=1e-12)
+    np.testing.assert_allclose(prob.structure.K, fresh.structure.K, rtol=1e-9)
     assert prob.aero.col_labels == fresh.aero.col_labels
     assert prob.aero.row_labels == fresh.aero.row_labels
     assert prob.rho == fresh.rho and prob.name == "transport"

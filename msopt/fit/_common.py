@@ -8,7 +8,24 @@ from ..aero import AeroData
 from ..constraints import Constraints, ConstraintTable
 from ..weights import make_weights
 
-__all__ = ["check_roots", "default_roots", "prepare"]
+__all__ = ["check_roots", "default_roots", "prepare", "single_threaded"]
+
+
+def single_threaded(func):
+    """Run a fit with one BLAS thread: the same inputs then give the same numbers, bit
+    for bit, whatever the load of the machine or its thread count (multi-threaded
+    reductions add in a different order), and the many small products of a fit run
+    faster without thread start-up (measured: 5-10 %)."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+
+    return wrapper
 
 
 def check_roots(roots) -> np.ndarray:

@@ -40,6 +40,7 @@ class StructuredHessian(ca.Callback):
         d = b.data
         self.n_r, self.n_c, self.m = n_r, n_c, m = b.n_r, b.n_c, b.m
         self.n_x, self.n_g = b.n_x, int(b.g.shape[0])
+        self.g_scale = b.g_scale
         self.scale = float(scale)
         self.sl = b.slices
         self.free = b.free
@@ -212,7 +213,20 @@ class StructuredHessian(ca.Callback):
         x = np.asarray(arg[0]).ravel()
         lam_f = float(arg[2])
         lam = np.asarray(arg[3]).ravel()
-        return [ca.DM(self.sp, self.values(x, lam_f, lam))]
+        return [ca.DM(self.sp, self.values(x, lam_f, lam / self.g_scale))]
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        """Copy-free evaluation: the nonzeros straight into CasADi's output buffer (a
+        new DM per call cost as much as the Hessian itself on large tables)."""
+        x = np.frombuffer(arg[0], dtype=np.float64)
+        lam_f = float(np.frombuffer(arg[2], dtype=np.float64)[0])
+        lam = np.frombuffer(arg[3], dtype=np.float64)
+        out = np.frombuffer(res[0], dtype=np.float64)
+        out[:] = self.values(x, lam_f, lam / self.g_scale)  # multipliers of the scaled g
+        return 0
 
     def values(self, x, lam_f, lam):
         n_r, n_c, m = self.n_r, self.n_c, self.m

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from ..aero import AeroData
-from ._common import pick_roots, prepare
+from ._common import pick_roots, prepare, single_threaded
 from ._terms import TermSystem, build_term_system
 from .result import FitResult, finish_result
 
@@ -50,8 +50,62 @@ def initial_D(data: AeroData, W: np.ndarray, m: int) -> np.ndarray:
     return U[:, np.arange(m) % r].copy()
 
 
+class _Normal:
+    """The per-term products ``Psi^T Psi`` and ``Psi^T b`` of the reduced systems, computed
+    once per fit: the E and D steps then assemble each column's or row's m x m normal
+    matrix from them in O(n_rows n_cols m^2) instead of stacking its (n L x m) system.
+    A normal matrix is used only when it is well conditioned (condition number below
+    1e6, so the solution keeps about ten digits); otherwise that column or row is solved
+    from its stacked system by LAPACK's least squares (SVD), as before."""
+
+    COND_MAX = 1e6
+
+    def __init__(self, sys: TermSystem):
+        self.sys = sys
+        self.P = np.einsum("ijlp,ijlq->ijpq", sys.Psi, sys.Psi)  # (n_r, n_c, m, m)
+        self.c = np.einsum("ijlp,ijl->ijp", sys.Psi, sys.b)  # (n_r, n_c, m)
+
+    def _solve(self, G, h, stacked):
+        w, V = np.linalg.eigh(G)  # (n, m), (n, m, m); ascending eigenvalues
+        top = np.maximum(w[:, -1], 1e-300)
+        ok = w[:, 0] > top / self.COND_MAX
+        x = np.empty(h.shape)
+        if ok.any():
+            y = np.einsum("tqp,tq->tp", V[ok], h[ok]) / w[ok]
+            x[ok] = np.einsum("tpq,tq->tp", V[ok], y)
+        for t in np.flatnonzero(~ok):
+            A, b = stacked(t)
+            x[t] = np.linalg.lstsq(A, b, rcond=None)[0]
+        return x
+
+    def solve_E(self, D: np.ndarray) -> np.ndarray:
+        """Eq. 26-27: each column E_j by weighted least squares for fixed D."""
+        sys = self.sys
+        n_r, n_c, L, m = sys.Psi.shape
+        G = np.einsum("ipq,ijpq->jpq", D[:, :, None] * D[:, None, :], self.P)
+        h = np.einsum("ip,ijp->jp", D, self.c)
+
+        def stacked(j):
+            return (sys.Psi[:, j] * D[:, None, :]).reshape(n_r * L, m), sys.b[:, j].ravel()
+
+        return self._solve(G, h, stacked).T
+
+    def solve_D(self, E: np.ndarray) -> np.ndarray:
+        """Eq. 28-29: each row D_i by weighted least squares for fixed E."""
+        sys = self.sys
+        n_r, n_c, L, m = sys.Psi.shape
+        Et = E.T  # (n_c, m)
+        G = np.einsum("jpq,ijpq->ipq", Et[:, :, None] * Et[:, None, :], self.P)
+        h = np.einsum("jp,ijp->ip", Et, self.c)
+
+        def stacked(i):
+            return (sys.Psi[i] * Et[:, None, :]).reshape(n_c * L, m), sys.b[i].ravel()
+
+        return self._solve(G, h, stacked)
+
+
 def _solve_E(sys: TermSystem, D: np.ndarray) -> np.ndarray:
-    """Eq. 26-27: each column E_j by weighted least squares for fixed D."""
+    """Eq. 26-27 by the stacked least squares of each column (reference)."""
     n_r, n_c, L, m = sys.Psi.shape
     E = np.empty((m, n_c))
     for j in range(n_c):
@@ -61,7 +115,7 @@ def _solve_E(sys: TermSystem, D: np.ndarray) -> np.ndarray:
 
 
 def _solve_D(sys: TermSystem, E: np.ndarray) -> np.ndarray:
-    """Eq. 28-29: each row D_i by weighted least squares for fixed E."""
+    """Eq. 28-29 by the stacked least squares of each row (reference)."""
     n_r, n_c, L, m = sys.Psi.shape
     D = np.empty((n_r, m))
     for i in range(n_r):
@@ -86,6 +140,7 @@ def lag_products(D: np.ndarray, E: np.ndarray) -> np.ndarray:
     return D[:, None, :] * E.T[None, :, :]
 
 
+@single_threaded
 def fit_als(
     data: AeroData,
     *,
@@ -180,9 +235,10 @@ def fit_als(
     converged = False
     increased = 0.0
     E = None
+    normal = _Normal(sys)
     for it in range(int(max_iter)):
-        E = _solve_E(sys, D)
-        D = _solve_D(sys, E)
+        E = normal.solve_E(D)
+        D = normal.solve_D(E)
         D, E = _rebalance(D, E)
         eps = sys.eps_total(lag_products(D, E))
         if history:

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..aero import AeroData
 from ..constraints import ConstraintTable
-from ._common import check_roots, default_roots, prepare
+from ._common import check_roots, default_roots, prepare, single_threaded
 from ._terms import build_term_system
 from .als import _rebalance, fit_als
 from .custom import (
@@ -52,7 +52,8 @@ from .custom import (
 )
 from .result import FitResult, finish_result
 
-__all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots"]
+__all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots",
+           "root_activity"]
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +99,7 @@ class NLPSettings:
     """
 
     max_iter: int = 3000
-    tol: float = 1e-10
+    tol: float = 1e-9
     print_level: int = 0
     expand: bool = False
     warm_start_iter: int = 300
@@ -195,13 +196,33 @@ class _Builder:
         obj = ca.sumsqr(self.residual)
         self.obj_raw = obj
 
-        # constraints: (expr, lb, ub, name, is_equality)
+        # constraints: (expr, lb, ub, name, is_equality, kind); each table constraint is
+        # passed to Ipopt divided by its term's scale max(1, max_l |Q_ij|) (rows of
+        # g_scale), so that relative accuracy means the same on small and large terms
         blocks = []
+        scales = []
+        s_term = np.maximum(1.0, np.abs(data.Q).max(axis=0)).T.ravel()  # column-major
         self.match_info = []  # (block index, "re"/"im", ell, column-major term indices)
         t = table
+        # constraints that fix a variable (A0 = Re Q(0) at an exact k = 0, A0 = Q(0) on
+        # rigid-body columns, A2 = 0) are equalities on that variable: Ipopt takes them
+        # as fixed variables (lb = ub), which keeps them out of its linear systems
+        self.fixed = {}  # slice name -> (column-major indices, values)
+        fix_a0 = np.zeros((n_r, n_c), dtype=bool)
+        a0_val = np.zeros((n_r, n_c))
+        if t.k0_index >= 0 and data.k[t.k0_index] == 0.0:
+            sel = t.k0 & ~t.a0_set
+            fix_a0 |= sel
+            a0_val[sel] = data.Q[t.k0_index].real[sel]
+        fix_a0 |= t.a0_set
+        a0_val[t.a0_set] = t.a0_target[t.a0_set]
+        if fix_a0.any():
+            self.fixed["A0"] = (_lin(fix_a0), a0_val.T.ravel()[_lin(fix_a0)])
+        if t.a2_zero.any():
+            self.fixed["A2"] = (_lin(t.a2_zero), np.zeros(int(t.a2_zero.sum())))
         for ell in range(n_k):
             re_mask = np.zeros((n_r, n_c), dtype=bool)
-            if t.k0_index == ell:
+            if t.k0_index == ell and data.k[ell] != 0.0:
                 re_mask |= t.k0 & ~t.a0_set
             re_mask |= t.kf_index == ell
             im_mask = t.kg_index == ell
@@ -211,46 +232,54 @@ class _Builder:
                 self.match_info.append((len(blocks), "re", ell, idx))
                 blocks.append((re[idx] - ca.DM(data.Q[ell].real.T.ravel()[idx]), 0.0, 0.0,
                                f"Re match k={data.k[ell]:g}", True, "table"))
+                scales.append(s_term[idx])
             if im_mask.any():
                 idx = _lin(im_mask)
                 self.match_info.append((len(blocks), "im", ell, idx))
                 blocks.append((im[idx] - ca.DM(data.Q[ell].imag.T.ravel()[idx]), 0.0, 0.0,
                                f"Im match k={data.k[ell]:g}", True, "table"))
-        if t.a2_zero.any():
-            blocks.append((A2[_lin(t.a2_zero)], 0.0, 0.0, "A2=0", True, "table"))
-        if t.a0_set.any():  # rigid-body columns: A0 = Q(0)
-            idx = _lin(t.a0_set)
-            blocks.append((A0[idx] - ca.DM(t.a0_target.T.ravel()[idx]), 0.0, 0.0,
-                           "A0=Q(0) (rigid body)", True, "table"))
+                scales.append(s_term[idx])
         if t.slope_set.any():  # rigid-body columns: slope at k = 0
             idx = _lin(t.slope_set)
             self.match_info.append((len(blocks), "slope", -1, idx))
             blocks.append((ap.slope_at_zero()[idx] - ca.DM(t.slope_target.T.ravel()[idx]),
                            0.0, 0.0, "slope at k=0 (rigid body)", True, "table"))
+            scales.append(s_term[idx])
         # gauge: balanced norms of each column of D and row of E; the NLP has no
         # parameters (an empty p keeps the hess_lag signature)
         self.p = self.sym.sym("p", 0, 1)
         gauge = ca.sum1(D**2).T - ca.sum2(E**2)
         blocks.append((gauge, 0.0, 0.0, "gauge", True, "gauge"))
+        scales.append(np.ones(m))
         lo, hi = bounds
         if free and m > 1:
             order = (1 + settings.min_gap) * R[: m - 1] - R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
+            scales.append(np.ones(m - 1))
         n_before = len(blocks)
+        q_max = max(1.0, float(np.abs(data.Q).max()))
         for c in extras:
-            blocks.extend(self._extra(c, ap, parts))
+            new = self._extra(c, ap, parts)
+            blocks.extend(new)
+            scales.extend(np.full(b[0].shape[0], q_max) for b in new)
         self.n_extra = len(blocks) - n_before
         self.blocks = blocks
+        self.g_scale = np.concatenate(scales)
 
         g = ca.vertcat(*[b[0] for b in blocks])
         self.lbg = np.concatenate([np.broadcast_to(b[1], b[0].shape[0]) for b in blocks])
         self.ubg = np.concatenate([np.broadcast_to(b[2], b[0].shape[0]) for b in blocks])
         self.g = g
+        self.g_scaled = g / ca.DM(self.g_scale)
+        self.lbg_scaled, self.ubg_scaled = self.lbg / self.g_scale, self.ubg / self.g_scale
         self.lbx = np.full(self.n_x, -np.inf)
         self.ubx = np.full(self.n_x, np.inf)
         if free:
             self.lbx[self.slices["R"]] = lo
             self.ubx[self.slices["R"]] = hi
+        for name, (idx, val) in self.fixed.items():
+            pos = self.slices[name].start + np.asarray(idx, dtype=int)
+            self.lbx[pos] = self.ubx[pos] = val
         self.g_fun = ca.Function("g", [x, self.p], [g])
         self.obj_fun = ca.Function("f", [x], [obj])
         self.block_sizes = [int(b[0].shape[0]) for b in blocks]
@@ -382,11 +411,18 @@ class _Builder:
                 "ipopt.tol": float(s.tol),
                 "ipopt.hessian_approximation": "exact",
                 "ipopt.honor_original_bounds": "yes",
-                "ipopt.constr_viol_tol": float(s.feasibility_tol)
-                * max(1.0, float(np.abs(self.data.Q).max())),
+                # no relaxed bounds: a root on its bound stays feasible for every
+                # equality (the default 1e-8 relaxation broke them by 1e-6)
+                "ipopt.bound_relax_factor": 0.0,
+                "ipopt.constr_viol_tol": float(s.feasibility_tol),  # on the scaled g
             }
+            if self.n_x > 20000:
+                # MUMPS's automatic ordering picks one whose fill-in makes a factorization
+                # of a 100 x 100 x 20-k table 7x slower than QAMD's; below this size the
+                # automatic choice was the faster one on the bundled tables
+                opts["ipopt.mumps_pivot_order"] = 6
             opts.update({f"ipopt.{k}": v for k, v in s.ipopt_options.items()})
-            nlp = {"x": self.x, "p": self.p, "f": self.obj_raw / scale, "g": self.g}
+            nlp = {"x": self.x, "p": self.p, "f": self.obj_raw / scale, "g": self.g_scaled}
             if s.hessian == "gauss-newton":
                 opts["hess_lag"] = self._gauss_newton(scale)
             elif s.hessian == "exact" and self.n_extra == 0:
@@ -409,7 +445,7 @@ class _Builder:
         J = ca.jacobian(self.residual, x)
         H = lam_f * (2.0 / scale) * ca.mtimes(J.T, J)
         if self.settings.gn_constraint_curvature:
-            H = H + ca.hessian(ca.dot(lam_g, self.g), x)[0]
+            H = H + ca.hessian(ca.dot(lam_g, self.g_scaled), x)[0]
         return ca.Function("msopt_gn_hess", [x, p, lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
@@ -447,6 +483,10 @@ class _Builder:
                 out[b[3]] = max(out.get(b[3], 0.0), v)
             eq_max = max(eq_max, v)
             start += n
+        for name, (idx, val) in self.fixed.items():  # the fixed-variable equalities
+            pos = self.slices[name].start + np.asarray(idx, dtype=int)
+            if pos.size:
+                eq_max = max(eq_max, float(np.abs(np.asarray(x)[pos] - val).max()))
         return eq_max, out
 
 
@@ -477,21 +517,53 @@ def initial_free_roots(data: AeroData, m: int, lo: float, hi: float, gap: float)
             raise ValueError(
                 f"{m} roots with relative gap {gap:g} do not fit in [{lo:g}, {hi:g}]"
             )
-    return -a * ratio ** np.arange(m)
+    return np.clip(-a * ratio ** np.arange(m), lo, hi)  # no root outside by round-off
 
 
-def _start_roots(m, lo, hi, gap, rng, tries=1000):
-    """Random log-uniform roots in [lo, hi] that respect the ordering gap."""
-    for _ in range(tries):
-        r = -np.sort(np.exp(rng.uniform(np.log(-hi), np.log(-lo), m)))
-        if m == 1 or np.all(r[1:] <= (1 + gap) * r[:-1]):
-            return r
+def _start_roots(data, table, m, lo, hi, gap, rng):
+    """Random roots for a further start: log-uniform over the tabulated reduced
+    frequencies ``[k_min, k_max]`` (``k_min`` the smallest non-zero k that is not the
+    k = 0 point) within the bounds, spaced at least ``1 + gap`` apart (sampled exactly:
+    uniform gaps above the minimum), or over the whole bounds when the tabulated
+    range cannot hold them."""
+    k = np.asarray(data.k)
+    nz = [kk for i, kk in enumerate(k) if kk > 0 and i != table.k0_index]
+    g = np.log1p(gap)
+    for a, b in ((max(-hi, min(nz) if nz else -hi), min(-lo, float(k[-1]))), (-hi, -lo)):
+        L, U = np.log(a), np.log(b)
+        room = U - L - (m - 1) * g
+        if a < b and room >= 0:
+            u = np.sort(rng.uniform(0.0, room, m))
+            r = -np.exp(L + u + g * np.arange(m))
+            return np.clip(r, lo, hi)
     raise ValueError(
         f"cannot place {m} roots in [{lo:g}, {hi:g}] with relative gap {gap:g}; widen the "
         f"bounds or lower NLPSettings.min_gap"
     )
 
 
+def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -> list[str]:
+    """For each free root (sorted nearest zero first), the constraints it sits on:
+    ``"free"``, or any of ``"upper bound"`` (``r = hi``, nearest zero allowed),
+    ``"lower bound"`` (``r = lo``), ``"gap to previous"``, ``"gap to next"`` (the
+    minimum relative gap to the neighbour), joined by ``" + "``; ``rtol`` relative."""
+    r = np.asarray(roots, dtype=float)
+    out = []
+    for p, x in enumerate(r):
+        on = []
+        if abs(x - hi) <= rtol * abs(hi):
+            on.append("upper bound")
+        if abs(x - lo) <= rtol * abs(lo):
+            on.append("lower bound")
+        if p > 0 and abs(x - (1 + gap) * r[p - 1]) <= rtol * abs(x):
+            on.append("gap to previous")
+        if p < r.size - 1 and abs(r[p + 1] - (1 + gap) * x) <= rtol * abs(r[p + 1]):
+            on.append("gap to next")
+        out.append(" + ".join(on) or "free")
+    return out
+
+
+@single_threaded
 def fit_nlp(
     data: AeroData,
     *,
@@ -526,7 +598,8 @@ def fit_nlp(
         ``extra`` does the same.
     starts : int
         Number of starts (free roots only): the first from ``roots``/``lags``, the
-        others from log-uniform random roots in the bounds drawn with ``seed``;
+        others from random roots drawn with ``seed``, log-uniform over the tabulated
+        reduced frequencies (inside the bounds, at least the minimum gap apart);
         each is warm-started by ALS; the best is kept and all are reported.
     seed : int
         Seed of the random starts (deterministic).
@@ -545,8 +618,10 @@ def fit_nlp(
     FitResult
         ``method = "nlp"``, plus ``solver_status`` (Ipopt's return status),
         ``ipopt`` (status, iterations, objective, constraint violation, wall time),
-        ``starts`` (one record per start), ``extra_violations`` and
-        ``warm_start_eps``. ``success`` is False when Ipopt failed or the point is
+        ``starts`` (one record per start), ``extra_violations``, ``warm_start_eps``
+        and, with free roots, ``root_bounds`` and ``root_activity`` (per root the
+        bound or gap constraints it sits on, or ``"free"``: see
+        :func:`root_activity`). ``success`` is False when Ipopt failed or the point is
         infeasible; the result then holds the best feasible point found (the warm
         start if need be) and the message says why.
 
@@ -616,7 +691,8 @@ def fit_nlp(
         )
 
     rng = np.random.default_rng(seed)
-    start_roots = [R0] + [_start_roots(m, lo, hi, settings.min_gap, rng) for _ in range(starts - 1)]
+    start_roots = [R0] + [_start_roots(data, table, m, lo, hi, settings.min_gap, rng)
+                          for _ in range(starts - 1)]
     scale_floor = 1e-12 * float(np.sum((W * np.abs(data.Q)) ** 2)) + 1e-300
     feas_tol = settings.feasibility_tol * max(1.0, float(np.abs(data.Q).max()))
     records = []
@@ -638,12 +714,20 @@ def fit_nlp(
         ws_feasible = ws_viol <= feas_tol
         scale = max(ws.eps_total**2, scale_floor)
         solver = builder.solver(scale)
-        sol = solver(x0=x0, p=np.zeros(0), lbx=builder.lbx, ubx=builder.ubx, lbg=builder.lbg,
-                     ubg=builder.ubg)
+        sol = solver(x0=x0, p=np.zeros(0), lbx=builder.lbx, ubx=builder.ubx,
+                     lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()
         viol, extra_v = builder.violations(x)
         eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
+        if not extra:
+            # polish: for Ipopt's D, E, R the coefficients that meet the table constraints
+            # exactly are a linear least-squares solve (Eq. 21-23); it also makes a point
+            # where Ipopt stopped early (iteration cap) feasible, so no progress is lost
+            xp, eps_p = _polish(builder, data, table, W, x)
+            vp, _ = builder.violations(xp)
+            if vp <= feas_tol and (viol > feas_tol or eps_p <= eps * (1 + 1e-6) + 1e-300):
+                x, eps, viol = xp, eps_p, vp
         status = str(stats.get("return_status", "unknown"))
         ok = bool(stats.get("success", False))
         rec = {
@@ -677,17 +761,6 @@ def fit_nlp(
     D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
     order = np.argsort(-R, kind="stable")
     D, E, R = D[:, order], E[order], R[order]
-    if not extra and best["feasible"]:
-        # polish: for the final D, E, R the coefficients that meet the table
-        # constraints exactly are a linear least-squares solve (Eq. 21-23); keep them
-        # unless they raise eps_t by more than 1e-6 (relative)
-        sysR = build_term_system(data, table, W, R)
-        v = D[:, None, :] * E.T[None, :, :]
-        a = sysR.coefficients(v)
-        eps_pol = sysR.eps_total(v)
-        if eps_pol <= best["eps"] * (1 + 1e-6) + 1e-300:
-            A0, A1, A2 = a[..., 0], a[..., 1], a[..., 2]
-            best["eps"] = eps_pol
     st = best["stats"]
     if best.get("fell_back"):
         msg = (
@@ -724,7 +797,20 @@ def fit_nlp(
         solver_status=best["status"], ipopt=ipopt, starts=records,
         extra_violations=best["extra_v"], warm_start_eps=float(best["ws"].eps_total),
         free_roots=bool(free_roots), best_start=int(best["start"]),
+        root_activity=root_activity(R, lo, hi, settings.min_gap) if free_roots else [],
+        root_bounds=(lo, hi) if free_roots else None,
     )
+
+
+def _polish(builder, data, table, W, x):
+    """The point with Ipopt's D, E, R (balanced gauge) and the coefficients A0-A2 of the
+    term-by-term least squares that meet the table constraints exactly; its eps_t."""
+    D, E, R, *_ = builder.unpack(x)
+    D, E = _rebalance(D, E)
+    sysR = build_term_system(data, table, W, R)
+    v = D[:, None, :] * E.T[None, :, :]
+    a = sysR.coefficients(v)
+    return builder.pack(D, E, R, a[..., 0], a[..., 1], a[..., 2]), sysR.eps_total(v)
 
 
 def _better(a, b) -> bool:

@@ -128,8 +128,8 @@ class FitResult(OptimizeResult):
     E : ndarray, shape (n_lag_states, n_cols)
     R : ndarray, shape (n_lag_states,)
         Diagonal of R. For the minimum-state fits ``R = roots``; for Roger's form
-        every root is repeated once per column (``n_lag_states = m * n_cols``),
-        ``D = [A_3 ... A_{m+2}]`` and ``E`` stacks identity matrices.
+        every root is repeated once per row or per column, whichever is fewer
+        (``n_lag_states = m * min(n_rows, n_cols)``; see :func:`msopt.fit.fit_roger`).
     roots : ndarray, shape (m,)
         The distinct denominator roots, sorted decreasing (closest to 0 first).
     n_lag_states : int
@@ -186,6 +186,7 @@ class FitResult(OptimizeResult):
             "weighting": self.weighting,
             "n_lag_states": int(self.n_lag_states),
             "roots": [float(r) for r in self.roots],
+            "root_activity": list(self.get("root_activity", [])),
             "eps_total": float(self.eps_total),
             "column_errors": [float(x) for x in self.column_errors],
             "max_constraint_violation": float(self.max_constraint_violation),

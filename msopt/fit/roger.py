@@ -7,13 +7,14 @@ import time
 import numpy as np
 
 from ..aero import AeroData
-from ._common import pick_roots, prepare
+from ._common import pick_roots, prepare, single_threaded
 from ._terms import build_term_system
 from .result import FitResult, finish_result
 
 __all__ = ["fit_roger"]
 
 
+@single_threaded
 def fit_roger(
     data: AeroData,
     *,
@@ -21,6 +22,7 @@ def fit_roger(
     lags: int | None = None,
     constraints=None,
     weighting="normalized",
+    realization: str = "auto",
 ) -> FitResult:
     """Fit Roger's form term by term by weighted linear least squares.
 
@@ -30,24 +32,32 @@ def fit_roger(
             + \\sum_{p=1}^{m} A_{p+2} \\frac{\\bar s}{\\bar s - r_p}
 
     with the same constraint options as the minimum-state fit (Eq. 21-23,
-    A2 = 0). Every term has its own ``A_{p+2}`` entries, so its state-space
-    realization needs one lag state per root **per column**: the result reports
-    ``n_lag_states = m * n_cols`` (all columns augmented, the convention of the
-    paper's Fig. 1 and Fig. 8 for "ELS"), with ``D = [A_3 ... A_{m+2}]`` and
-    ``E`` a stack of identity matrices so that it evaluates and realizes like a
-    minimum-state result.
+    A2 = 0). Every term has its own ``A_{p+2}`` entries, so a state-space realization
+    needs one lag state per root per row or per column, whichever is fewer: by rows
+    (``D`` stacks identity matrices, ``E = [A_3; ...; A_{m+2}]``, ``m n_rows`` lag
+    states, the realization of the paper's AFW: 3 roots x 11 modes = 33) or by
+    columns (``D = [A_3 ... A_{m+2}]``, ``E`` stacks identity matrices, ``m n_cols``
+    states; the convention of the paper's Fig. 1 and Fig. 8 counts). The result
+    evaluates and realizes like a minimum-state result.
 
     Parameters
     ----------
     data : AeroData
     roots, lags, constraints, weighting
         As for :func:`msopt.fit.fit_als`.
+    realization : {"auto", "rows", "columns"}
+        ``"auto"`` (default) takes the one with fewer lag states,
+        ``m min(n_rows, n_cols)`` (rows on a tie).
 
     Returns
     -------
     FitResult
-        ``method = "roger"``, with ``lag_coefficients`` of shape (m, n_rows, n_cols).
+        ``method = "roger"``, with ``lag_coefficients`` of shape (m, n_rows, n_cols)
+        and ``realization``.
     """
+    if realization not in ("auto", "rows", "columns"):
+        raise ValueError(f"realization must be 'auto', 'rows' or 'columns', got "
+                         f"{realization!r}")
     t0 = time.perf_counter()
     table, W, wname = prepare(data, constraints, weighting)
     R = pick_roots(data, roots, lags)
@@ -58,13 +68,23 @@ def fit_roger(
     v = np.einsum("tml,tl->tm", pinv, sys.b.reshape(n_r * n_c, L)).reshape(n_r, n_c, m)
     a = sys.coefficients(v)
     lagc = np.ascontiguousarray(v.transpose(2, 0, 1))  # (m, n_r, n_c)
-    D = np.concatenate(list(lagc), axis=1)  # (n_r, m n_c)
-    E = np.tile(np.eye(n_c), (m, 1))  # (m n_c, n_c)
-    Rx = np.repeat(R, n_c)
-    msg = f"linear least squares, {m} roots x {n_c} columns = {m * n_c} lag states"
+    if realization == "auto":
+        realization = "rows" if n_r <= n_c else "columns"
+    if realization == "rows":
+        D = np.tile(np.eye(n_r), (1, m))  # (n_r, m n_r)
+        E = np.concatenate(list(lagc), axis=0)  # (m n_r, n_c)
+        Rx = np.repeat(R, n_r)
+        n = n_r
+    else:
+        D = np.concatenate(list(lagc), axis=1)  # (n_r, m n_c)
+        E = np.tile(np.eye(n_c), (m, 1))  # (m n_c, n_c)
+        Rx = np.repeat(R, n_c)
+        n = n_c
+    msg = (f"linear least squares; realized by {realization}: {m} roots x {n} "
+           f"{realization} = {m * n} lag states")
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=a[..., 0], A1=a[..., 1],
         A2=a[..., 2], D=D, E=E, R=Rx, roots=R, method="roger", history=[], success=True,
         message=msg, nit=1, time_s=time.perf_counter() - t0, status="solved",
-        lag_coefficients=lagc,
+        lag_coefficients=lagc, realization=realization,
     )
