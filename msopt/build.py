@@ -30,7 +30,17 @@ import numpy as np
 from . import __version__
 from .ase import Actuator, FlightCondition, Sensor, ase_model, closed_loop, direct_response
 from .constraints import Constraints, TermSpec
-from .fit import A2Bound, MatchAt, NLPSettings, SlopeAtZero, fit_als, fit_nlp, fit_roger
+from .fit import (
+    A2Bound,
+    FlutterPoint,
+    MatchAt,
+    NLPSettings,
+    PreserveFlutter,
+    SlopeAtZero,
+    fit_als,
+    fit_nlp,
+    fit_roger,
+)
 from .flutter import compare_flutter, pk_flutter, statespace_flutter
 from .io import load_problem
 from .problemfile import BuildSpec, ProblemFileError, load_spec, velocities_of
@@ -92,8 +102,12 @@ def spec_constraints(spec: BuildSpec, default: Constraints | None) -> Constraint
     return replace(c, **cs, columns=cols or c.columns, terms=terms or c.terms)
 
 
-def _extras(spec: BuildSpec):
+def _extras(spec: BuildSpec, problem=None, rho=None, velocities=None):
     out = []
+    pf = spec.fit.get("preserve_flutter", False)
+    if pf:
+        out.append(PreserveFlutter(problem.structure, rho, velocities,
+                                   first_only=pf == "first"))
     for e in spec.fit.get("extra", []):
         t = e.get("type")
         sel = {k: e[k] for k in ("terms", "columns", "rows") if k in e}
@@ -109,6 +123,11 @@ def _extras(spec: BuildSpec):
             out.append(SlopeAtZero(**sel))
         elif t == "A2Bound":
             out.append(A2Bound(bound=e["bound"], **sel))
+        elif t == "FlutterPoint":
+            mode = np.asarray(e["mode_real"], dtype=float) + 1j * np.asarray(
+                e.get("mode_imag", np.zeros(len(e["mode_real"]))), dtype=float)
+            out.append(FlutterPoint(speed=e["speed"], frequency=e["frequency"], mode=mode,
+                                    rho=e.get("rho")))
         else:
             raise ProblemFileError(f"[[fit.extra]] type {t!r} is not a built-in "
                                    f"(MatchAt, SlopeAtZero, A2Bound)")
@@ -272,7 +291,7 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
             res = fit_nlp(aero, **start, constraints=cons, weighting=weighting,
                           free_roots=free, starts=f.get("starts", 1), seed=f.get("seed", 0),
                           root_bounds=tuple(f["root_bounds"]) if "root_bounds" in f else None,
-                          extra=_extras(spec), settings=settings,
+                          extra=_extras(spec, problem, rho, velocities), settings=settings,
                           warm_start=None if free else als,
                           callback=lambda i, n, r: progress(
                               f"fit: start {i + 1}/{n}: eps_t {r['eps_total']:.4g} "
@@ -357,9 +376,18 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
         from .compare import compare
 
         progress("compare: Roger / ALS / NLP over the lag range")
+        from .compare import METHODS, FlutterCheck
+
+        c = spec.compare
+        want = c.get("flutter", False) or "flutter_target" in c
+        default_methods = [mth for mth in METHODS if want or mth != "nlp_preserve"]
         comparison = _step("compare", lambda: compare(
-            aero, lags=spec.compare.get("lags", [2, 4, 6, 8]), constraints=cons,
-            weighting=weighting, target=spec.compare.get("target"), jobs=1), progress)
+            aero, lags=c.get("lags", [2, 4, 6, 8]), constraints=cons, weighting=weighting,
+            target=c.get("target"), methods=c.get("methods", default_methods), jobs=1,
+            flutter=FlutterCheck(problem.structure, rho, velocities) if want else None,
+            flutter_target=c.get("flutter_target"),
+            callback=lambda i, n, rows: progress(f"compare: m = {rows[0]['m']} ({i}/{n})")),
+            progress)
     times["checks"] = time.perf_counter() - t
 
     ev = model.eigenvalues()

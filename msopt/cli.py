@@ -97,6 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma-separated negative roots; write --roots=-0.1,-0.5 (with =)")
     f.add_argument("--free-roots", action="store_true",
                    help="nlp: optimize the roots within [-2 k_max, -0.01 k_min]")
+    f.add_argument("--preserve-flutter", nargs="?", const="all", choices=("all", "first"),
+                   help="nlp: constrain the fit to reproduce the p-k flutter points of the "
+                        "problem's sweep (all crossings, or the first), at its density")
     f.add_argument("--rtol", type=float,
                    help="als: relative-improvement tolerance of the cycles (default 1e-7)")
     f.add_argument("--out", help="write the fit to this .npz file")
@@ -109,8 +112,16 @@ def _parser() -> argparse.ArgumentParser:
                    help="range of root counts, e.g. 2:12 (inclusive) or 2,4,8 (default 2:12)")
     c.add_argument("--target", type=float,
                    help="report the fewest lag states reaching this eps_t, per method")
+    c.add_argument("--flutter", action="store_true",
+                   help="also the state-space flutter error of every fit against p-k on "
+                        "the table (the problem's structure, density and speed sweep)")
+    c.add_argument("--flutter-target", type=float,
+                   help="report the fewest lag states with flutter speed and frequency "
+                        "errors within this percentage, per method (implies --flutter)")
     c.add_argument("--methods", default="roger,als,nlp_fixed,nlp_free",
-                   help="comma-separated subset of roger,als,nlp_fixed,nlp_free")
+                   help="comma-separated subset of roger,als,nlp_fixed,nlp_free,"
+                        "nlp_preserve (the last: free roots keeping the p-k flutter points; "
+                        "needs --flutter)")
     c.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
     c.add_argument("--quiet", action="store_true", help="no progress output on stderr")
     fl = sub.add_parser(
@@ -223,6 +234,18 @@ def _cmd_fit(args) -> int:
         lags = None
     if args.method != "nlp" and (args.free_roots or args.starts != 1):
         raise ValueError("--free-roots and --starts apply to --method nlp only")
+    extra = []
+    if args.preserve_flutter:
+        if args.method != "nlp":
+            raise ValueError("--preserve-flutter needs --method nlp (flutter points are NLP "
+                             "constraints)")
+        if problem.structure is None or problem.rho is None or problem.velocities is None:
+            raise ValueError("--preserve-flutter needs a problem with structure, density and "
+                             "a velocity sweep")
+        from .fit import PreserveFlutter
+
+        extra.append(PreserveFlutter(problem.structure, problem.rho, problem.velocities,
+                                     first_only=args.preserve_flutter == "first"))
     if args.method != "nlp" and args.max_iter is not None:
         raise ValueError("--max-iter is the Ipopt iteration cap of --method nlp; the ALS "
                          "cycle cap is --max-cycles")
@@ -247,7 +270,7 @@ def _cmd_fit(args) -> int:
             res = fit_nlp(
                 problem.aero, roots=roots, lags=lags, constraints=cons,
                 weighting=weighting, free_roots=args.free_roots, starts=args.starts,
-                seed=args.seed, settings=_nlp_settings(args),
+                seed=args.seed, settings=_nlp_settings(args), extra=extra,
             )
     for w in caught:
         print(f"msopt: warning: {w.message}", file=sys.stderr)
@@ -279,6 +302,8 @@ def _cmd_fit(args) -> int:
         print(f"constraints   {line}")
     print(f"eps_t         {res.eps_total:.6g}   (Eq. 30)")
     print(f"max violation {res.max_constraint_violation:.3g}")
+    for name, v in res.get("extra_violations", {}).items():
+        print(f"constraint    {name}: largest violation {v:.3g}")
     print(f"iterations    {res.nit}   time {res.time_s:.3f} s   success {res.success}")
     print(f"message       {res.message}")
     print("column errors:")
@@ -295,6 +320,14 @@ def _cmd_compare(args) -> int:
     problem = _load(args)
     cons = _constraints(args, problem)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    check = None
+    if args.flutter or args.flutter_target is not None:
+        from .compare import FlutterCheck
+
+        if problem.structure is None or problem.rho is None or problem.velocities is None:
+            raise ValueError("--flutter needs a problem with structure, density and a "
+                             "velocity sweep")
+        check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
     show = _progress(args.quiet, "msopt compare")
     res = compare(
         problem.aero, lags=args.lags, constraints=cons, weighting=_weighting(args, problem),
@@ -303,6 +336,7 @@ def _cmd_compare(args) -> int:
         callback=lambda i, n, rows: show(
             f"m = {rows[0]['m']} done ({i}/{n}): " + ", ".join(
                 f"{r['method']} {r['eps_total']:.4g}" for r in rows)),
+        flutter=check, flutter_target=args.flutter_target,
     )
     _progress_end(args.quiet)
     if args.json:
@@ -322,6 +356,22 @@ def _cmd_compare(args) -> int:
                          f"{r['time_s']:6.2f})")
         print(f"{m:3d} " + " ".join(f"{c:>26s}" for c in cells))
     print("* not converged (see --json for the message)")
+    if check is not None:
+        b = res.baseline
+        print(f"state-space flutter speed / frequency error (%) against p-k "
+              f"(V = {b['speed']:.6g}, omega = {b['frequency_rad_s']:.5g} rad/s)")
+        print(f"{'m':>3} " + " ".join(f"{m:>26s}" for m in methods))
+        for m in args.lags:
+            cells = []
+            for mth in methods:
+                r = by[(m, mth)]
+                cells.append("no flutter" if r["flutter_speed_pct"] is None else
+                             f"{r['flutter_speed_pct']:+9.3f} / {r['flutter_frequency_pct']:+8.3f}")
+            print(f"{m:3d} " + " ".join(f"{c:>26s}" for c in cells))
+        if args.flutter_target is not None:
+            for mth, n in res.needed_flutter.items():
+                print(f"lag states for flutter errors within {args.flutter_target:g} %: "
+                      f"{mth:12s} {n if n is not None else 'not reached'}")
     if args.target is not None:
         for mth, n in res.needed.items():
             print(f"lag states for eps_t <= {args.target:g}: {mth:10s} "

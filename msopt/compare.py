@@ -5,7 +5,14 @@ For each number of roots m the sweep fits, with the same constraints and weights
 * ``roger``: Roger's form with the default roots (``m * min(n_rows, n_cols)`` lag states);
 * ``als``: minimum-state alternating least squares with the default roots;
 * ``nlp_fixed``: the joint NLP with the ALS roots fixed;
-* ``nlp_free``: the joint NLP with free roots (seeded multi-start).
+* ``nlp_free``: the joint NLP with free roots (seeded multi-start);
+* ``nlp_preserve``: the same with the p-k flutter points kept exactly
+  (:class:`msopt.fit.PreserveFlutter`; needs ``flutter``).
+
+With ``flutter`` (a :class:`FlutterCheck`: structure, density and speed sweep) every
+row also gets the state-space model's flutter speed and frequency errors against the
+p-k baseline on the table (the paper's Fig. 8), and with ``flutter_target`` the sweep
+reports the fewest lag states each method needs for both errors to stay within it.
 
 Each m is one task submitted to a ``concurrent.futures``-compatible executor
 (anything with ``submit(fn, *args)`` returning a future with ``result()``): a
@@ -26,9 +33,26 @@ import numpy as np
 from .aero import AeroData
 from .fit import NLPSettings, default_roots, fit_als, fit_nlp, fit_roger
 
-__all__ = ["METHODS", "ComparisonResult", "compare", "SerialExecutor"]
+__all__ = ["METHODS", "ComparisonResult", "FlutterCheck", "compare", "SerialExecutor"]
 
-METHODS = ("roger", "als", "nlp_fixed", "nlp_free")
+METHODS = ("roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve")
+
+
+@dataclass(frozen=True)
+class FlutterCheck:
+    """The flutter check of a sweep: the state-space model of each fit against p-k.
+
+    Parameters
+    ----------
+    structure : msopt.aero.Structure
+    rho : float
+    velocities : array_like
+        Speed sweep of both flutter analyses (constant density).
+    """
+
+    structure: object
+    rho: float
+    velocities: object
 
 
 class SerialExecutor:
@@ -46,6 +70,23 @@ class SerialExecutor:
         """Nothing to release."""
 
 
+def _flutter_errors(res, check, baseline):
+    """State-space flutter errors (%) of a fit against the p-k baseline point."""
+    from .flutter import compare_flutter, statespace_flutter
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ss = statespace_flutter(res, check.structure, rho=check.rho,
+                                    velocities=check.velocities)
+        e = compare_flutter(ss.first(), baseline)
+    except ValueError as exc:  # e.g. unstable at the first speed: no comparable point
+        return {"flutter_speed_pct": None, "flutter_frequency_pct": None,
+                "flutter_note": str(exc)}
+    return {"flutter_speed_pct": e["speed_pct"], "flutter_frequency_pct": e["frequency_pct"],
+            "flutter_note": "" if ss.first() else "no state-space flutter in the sweep"}
+
+
 def _row(method, res, t):
     return {
         "method": method,
@@ -59,9 +100,13 @@ def _row(method, res, t):
     }
 
 
-def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_max_iter, methods):
+def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_max_iter, methods,
+                 check=None, baseline=None):
     """All methods at one m (a task; module level so that it pickles)."""
+    from .fit import PreserveFlutter
+
     rows = []
+    fits = []
     roots = default_roots(data, m)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # non-convergence is in the rows
@@ -69,6 +114,7 @@ def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_ma
             t = time.perf_counter()
             r = fit_roger(data, roots=roots, constraints=constraints, weighting=weighting)
             rows.append(_row("roger", r, time.perf_counter() - t))
+            fits.append(r)
         als = None
         if "als" in methods or "nlp_fixed" in methods:
             t = time.perf_counter()
@@ -77,18 +123,31 @@ def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_ma
             t_als = time.perf_counter() - t
             if "als" in methods:
                 rows.append(_row("als", als, t_als))
+                fits.append(als)
         if "nlp_fixed" in methods:
             t = time.perf_counter()
             r = fit_nlp(data, roots=als.roots, constraints=constraints, weighting=weighting,
                         settings=settings, warm_start=als)
             rows.append(_row("nlp_fixed", r, time.perf_counter() - t))
+            fits.append(r)
         if "nlp_free" in methods:
             t = time.perf_counter()
             r = fit_nlp(data, lags=m, constraints=constraints, weighting=weighting,
                         free_roots=True, starts=starts, seed=seed, settings=settings)
             rows.append(_row("nlp_free", r, time.perf_counter() - t))
-    for row in rows:
+            fits.append(r)
+        if "nlp_preserve" in methods:
+            t = time.perf_counter()
+            keep = PreserveFlutter(check.structure, check.rho, check.velocities)
+            r = fit_nlp(data, lags=m, constraints=constraints, weighting=weighting,
+                        free_roots=True, starts=starts, seed=seed, settings=settings,
+                        extra=[keep])
+            rows.append(_row("nlp_preserve", r, time.perf_counter() - t))
+            fits.append(r)
+    for row, fit in zip(rows, fits, strict=True):
         row["m"] = int(m)
+        if check is not None:
+            row.update(_flutter_errors(fit, check, baseline))
     return rows
 
 
@@ -100,18 +159,30 @@ class ComparisonResult:
     ----------
     rows : list of dict
         ``m, method, n_lag_states, roots, eps_total, success, message,
-        max_constraint_violation, time_s``, sorted by m then method.
+        max_constraint_violation, time_s`` and, with a flutter check,
+        ``flutter_speed_pct, flutter_frequency_pct, flutter_note``; sorted by m then
+        method.
     target : float or None
     needed : dict
         Per method, the fewest lag states reaching ``eps_total <= target`` (None if
         none in the sweep); empty without a target.
     wall_time_s : float
+    baseline : dict or None
+        The p-k flutter point on the table (with a flutter check).
+    flutter_target : float or None
+        Percent.
+    needed_flutter : dict
+        Per method, the fewest lag states whose flutter speed and frequency errors are
+        both within ``flutter_target`` percent.
     """
 
     rows: list
     target: float | None = None
     needed: dict = field(default_factory=dict)
     wall_time_s: float = 0.0
+    baseline: dict | None = None
+    flutter_target: float | None = None
+    needed_flutter: dict = field(default_factory=dict)
 
     def table(self, method: str) -> list[dict]:
         """The rows of one method, by m."""
@@ -120,7 +191,8 @@ class ComparisonResult:
     def to_dict(self) -> dict:
         """JSON-serialisable form (``msopt compare --json``)."""
         return {"rows": self.rows, "target": self.target, "needed": self.needed,
-                "wall_time_s": self.wall_time_s}
+                "wall_time_s": self.wall_time_s, "baseline": self.baseline,
+                "flutter_target": self.flutter_target, "needed_flutter": self.needed_flutter}
 
 
 def compare(
@@ -138,6 +210,8 @@ def compare(
     executor=None,
     jobs: int | None = None,
     callback=None,
+    flutter: FlutterCheck | None = None,
+    flutter_target: float | None = None,
 ) -> ComparisonResult:
     """Sweep the number of roots and compare the fitting methods.
 
@@ -166,6 +240,11 @@ def compare(
     callback : callable, optional
         Called as ``callback(i, n, rows)`` when the i-th of the n values of m is done
         (in the order of ``lags``), with its rows, e.g. for progress output.
+    flutter : FlutterCheck, optional
+        Check every fit's state-space flutter against p-k on the table (needed by
+        ``nlp_preserve``).
+    flutter_target : float, optional
+        Flutter speed and frequency error (percent) to reach; fills ``needed_flutter``.
 
     Returns
     -------
@@ -181,6 +260,17 @@ def compare(
         raise ValueError(f"target must be > 0, got {target}")
     if jobs is not None and int(jobs) < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if flutter is None and ("nlp_preserve" in methods or flutter_target is not None):
+        raise ValueError("nlp_preserve and flutter_target need a flutter check (flutter=)")
+    if flutter_target is not None and not flutter_target > 0:
+        raise ValueError(f"flutter_target must be > 0 (percent), got {flutter_target}")
+    baseline = None
+    if flutter is not None:
+        from .flutter import pk_flutter
+
+        baseline = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities).first()
+        if baseline is None:
+            raise ValueError("the flutter check has no p-k flutter point in its sweep")
     settings = settings or NLPSettings()
     t0 = time.perf_counter()
     own = executor is None
@@ -190,7 +280,7 @@ def compare(
     try:
         futures = [
             executor.submit(_compare_one, data, m, constraints, weighting, settings, starts,
-                            seed, als_max_iter, tuple(methods))
+                            seed, als_max_iter, tuple(methods), flutter, baseline)
             for m in lags
         ]
         rows = []
@@ -210,5 +300,14 @@ def compare(
             ok = [r["n_lag_states"] for r in rows if r["method"] == mth
                   and r["eps_total"] <= target and np.isfinite(r["eps_total"])]
             needed[mth] = min(ok) if ok else None
+    needed_flutter = {}
+    if flutter_target is not None:
+        for mth in methods:
+            ok = [r["n_lag_states"] for r in rows if r["method"] == mth
+                  and r.get("flutter_speed_pct") is not None
+                  and abs(r["flutter_speed_pct"]) <= flutter_target
+                  and abs(r["flutter_frequency_pct"]) <= flutter_target]
+            needed_flutter[mth] = min(ok) if ok else None
     return ComparisonResult(rows=rows, target=target, needed=needed,
-                            wall_time_s=time.perf_counter() - t0)
+                            wall_time_s=time.perf_counter() - t0, baseline=baseline,
+                            flutter_target=flutter_target, needed_flutter=needed_flutter)

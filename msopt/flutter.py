@@ -252,6 +252,9 @@ class FlutterResult:
         ``cause`` (a diagnosis and what to do).
     rigid_branches : tuple of int
         The branches that start from rigid-body modes.
+    flutter_modes : list of ndarray
+        The structural eigenvector (n_s, complex) of each flutter point, in the order of
+        ``flutter``.
     """
 
     method: str
@@ -268,6 +271,7 @@ class FlutterResult:
     neutral_tol: float = NEUTRAL_TOL
     unstable_at_start: list = field(default_factory=list)
     rigid_branches: tuple = ()
+    flutter_modes: list = field(default_factory=list, repr=False)
 
     def first(self) -> dict | None:
         """The lowest-speed flutter point, or None."""
@@ -614,8 +618,10 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
             mech, share = _mechanism(names[j], phif, pk.M, data, j < len(R))
             pt = _point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j, names[j], mech)
             pt["rigid_share"] = share
-            flutter.append(pt)
-    flutter.sort(key=lambda r: r["speed"])
+            flutter.append((pt, phif))
+    flutter.sort(key=lambda r: r[0]["speed"])
+    modes = [phi for _, phi in flutter]
+    flutter = [pt for pt, _ in flutter]
     if R:
         div = [{"speed": Vd, "dynamic_pressure": 0.5 * rho * Vd**2, "kind": "free"}
                for Vd in _zero_crossings(pk.n_unstable_real, fine)]
@@ -628,7 +634,7 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
                          damping=g[sel], frequency=roots[sel].imag, roots=roots[sel],
                          flutter=flutter, divergence=div, units=units, b=data.b,
                          branch_names=tuple(names), neutral_tol=neutral_tol,
-                         rigid_branches=tuple(range(len(R))))
+                         rigid_branches=tuple(range(len(R))), flutter_modes=modes)
 
 
 def _diagnose(lam, vec, fit, structure, fc, tol):
@@ -860,8 +866,10 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
             mech, share = _mechanism(names[j], vv[:n_s, c], M, data, rigid_track[j])
             pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, names[j], mech)
             pt["rigid_share"] = share
-            flutter.append(pt)
-    flutter.sort(key=lambda r: (r["dynamic_pressure"], r["speed"]))
+            flutter.append((pt, vv[:n_s, c]))
+    flutter.sort(key=lambda r: (r[0]["dynamic_pressure"], r[0]["speed"]))
+    modes = [phi for _, phi in flutter]
+    flutter = [pt for pt, _ in flutter]
     div = []
     for xd in _zero_crossings(n_unstable_real, fine):
         fc = cond(xd)
@@ -875,7 +883,8 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
                          roots=tracks[sel], flutter=flutter, divergence=div, units=units,
                          b=data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
                          unstable_at_start=unstable,
-                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)))
+                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)),
+                         flutter_modes=modes)
 
 
 def compare_flutter(model: dict | None, baseline: dict | None) -> dict:

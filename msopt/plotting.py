@@ -127,20 +127,37 @@ def root_locus(ss):
 
 
 def compare_chart(comparison):
-    """eps_t against the number of lag states, per method (the paper's Fig. 1)."""
+    """eps_t against the number of lag states, per method (the paper's Fig. 1), and with
+    a flutter check the state-space flutter speed error against p-k (Fig. 8)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for mth in ("roger", "als", "nlp_fixed", "nlp_free"):
+    flutter = any(r.get("flutter_speed_pct") is not None for r in comparison.rows)
+    fig, axes = plt.subplots(1, 2 if flutter else 1, figsize=(12 if flutter else 7, 4.5),
+                             squeeze=False)
+    ax = axes[0, 0]
+    methods = [mth for mth in ("roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve")
+               if comparison.table(mth)]
+    for mth in methods:
         rows = comparison.table(mth)
-        if rows:
-            ax.semilogy([r["n_lag_states"] for r in rows], [r["eps_total"] for r in rows],
-                        "o-", label=mth)
+        ax.semilogy([r["n_lag_states"] for r in rows], [r["eps_total"] for r in rows],
+                    "o-", label=mth)
     if comparison.target:
         ax.axhline(comparison.target, color="k", ls="--", lw=0.8, label="target")
     ax.set_xlabel("aerodynamic lag states")
     ax.set_ylabel("eps_t (Eq. 30)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    if flutter:
+        ax = axes[0, 1]
+        for mth in methods:
+            rows = [r for r in comparison.table(mth) if r.get("flutter_speed_pct") is not None]
+            ax.semilogy([r["n_lag_states"] for r in rows],
+                        [max(abs(r["flutter_speed_pct"]), 1e-6) for r in rows], "o-", label=mth)
+        if comparison.flutter_target:
+            ax.axhline(comparison.flutter_target, color="k", ls="--", lw=0.8, label="target")
+        ax.set_xlabel("aerodynamic lag states")
+        ax.set_ylabel("|flutter speed error| against p-k (%), floor 1e-6")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 

@@ -32,20 +32,21 @@ SCHEMA = {
     "flight": {"rho": NUM, "velocities": (list, dict), "reference_velocity": NUM},
     "constraints": {
         "k0": (bool,), "kf": NUM, "kg": NUM, "a2_zero": (bool,), "gust_a2_zero": (bool,),
-        "k0_tol": NUM, "columns": (list,), "terms": (list,),
+        "k0_tol": NUM, "rigid_body": (bool,), "columns": (list,), "terms": (list,),
     },
     "weighting": {"method": (str,), "velocity": NUM, "gust_points": (list,),
                   "min_gain": NUM, "scale_length": NUM},
     "fit": {
         "method": (str,), "lags": (int,), "roots": (list,), "free_roots": (bool,),
         "starts": (int,), "seed": (int,), "als_max_iter": (int,), "root_bounds": (list,),
-        "min_gap": NUM, "extra": (list,),
+        "min_gap": NUM, "extra": (list,), "preserve_flutter": (bool, str),
     },
     "sensors": (list,),
     "actuators": (list,),
     "control": {"gains": (list,)},
     "flutter": {"methods": (list,)},
-    "compare": {"lags": (list,), "target": NUM},
+    "compare": {"lags": (list,), "target": NUM, "methods": (list,), "flutter": (bool,),
+                "flutter_target": NUM},
     "output": {"dir": (str,), "figures": (bool,), "report": (bool,)},
 }
 ROW_SCHEMAS = {
@@ -55,7 +56,9 @@ ROW_SCHEMAS = {
                                "kf": NUM + (bool,), "kg": NUM + (bool,), "a2_zero": (bool,)},
     ("fit", "extra"): {"type": (str,), "k": NUM, "terms": (list,), "columns": (list,),
                        "rows": (list,), "part": (str,), "value_real": NUM + (list,),
-                       "value_imag": NUM + (list,), "bound": NUM, "lower": NUM, "upper": NUM},
+                       "value_imag": NUM + (list,), "bound": NUM, "speed": NUM,
+                       "frequency": NUM, "mode_real": (list,), "mode_imag": (list,),
+                       "rho": NUM},
     ("sensors",): {"name": (str,), "psi": (list,), "kind": (str,)},
     ("actuators",): {"surface": (str,), "real_pole": NUM, "omega": NUM, "zeta": NUM},
 }
@@ -177,6 +180,32 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
         if m not in ("pk", "statespace"):
             raise ProblemFileError(f"{name}: {_where(text, ('flutter', 'methods'))}: unknown "
                                    f"method {m!r} (pk, statespace)")
+    sel = {"terms", "columns", "rows"}
+    allowed = {"MatchAt": {"k", "part", "value_real", "value_imag"} | sel,
+               "SlopeAtZero": sel, "A2Bound": {"bound"} | sel,
+               "FlutterPoint": {"speed", "frequency", "mode_real", "mode_imag", "rho"}}
+    required = {"MatchAt": {"k"}, "A2Bound": {"bound"},
+                "FlutterPoint": {"speed", "frequency", "mode_real"}}
+    for i, e in enumerate(spec.fit.get("extra", [])):
+        t = e.get("type")
+        where = _where(text, ("fit", "extra", i, "type"))
+        if t not in allowed:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: type {t!r} is not a "
+                                   f"built-in ({', '.join(allowed)})")
+        bad = sorted(set(e) - allowed[t] - {"type"})
+        if bad:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: key(s) {bad} do not apply "
+                                   f"to {t}; allowed: {sorted(allowed[t])}")
+        missing = sorted(required.get(t, set()) - set(e))
+        if missing:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: {t} needs {missing}")
+    pf = spec.fit.get("preserve_flutter", False)
+    if isinstance(pf, str) and pf not in ("all", "first"):
+        raise ProblemFileError(f"{name}: {_where(text, ('fit', 'preserve_flutter'))} must be "
+                               f"true, false, 'all' or 'first', got {pf!r}")
+    if pf and fm != "nlp":
+        raise ProblemFileError(f"{name}: {_where(text, ('fit', 'preserve_flutter'))} needs "
+                               f"[fit] method = 'nlp' (flutter points are NLP constraints)")
     if "lags" in spec.fit and "roots" in spec.fit:
         raise ProblemFileError(f"{name}: [fit] give lags or roots, not both "
                                f"({_where(text, ('fit', 'roots'))})")

@@ -70,6 +70,10 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
         parts.append("<p>Roots: " + ", ".join(f"{r:.5g}" for r in fit["roots"]) + "</p>")
     parts.append("<p>Constraints: " + "; ".join(html.escape(c) for c in s["constraints"])
                  + "</p>")
+    ev = fit.get("extra_violations") or {}
+    if ev:
+        parts.append(_table([[k, v] for k, v in ev.items()],
+                            ["further constraint", "largest violation (units of Q)"]))
     for key, title in (("figure_fit_curves", "Fitted curves of the most important terms "
                         "(largest weighted magnitude)"),
                        ("figure_column_errors", "eps_t per column")):
@@ -128,9 +132,20 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
     if s.get("compare"):
         c = s["compare"]
         parts.append("<h2>Method comparison</h2>")
-        parts.append(_table([[r["m"], r["method"], r["n_lag_states"], r["eps_total"],
-                              r["time_s"]] for r in c["rows"]],
-                            ["m", "method", "lag states", "eps_t", "time (s)"]))
+        fl = any(r.get("flutter_speed_pct") is not None for r in c["rows"])
+        parts.append(_table([[r["m"], r["method"], r["n_lag_states"], r["eps_total"]]
+                             + ([r.get("flutter_speed_pct"), r.get("flutter_frequency_pct")]
+                                if fl else []) + [r["time_s"]] for r in c["rows"]],
+                            ["m", "method", "lag states", "eps_t"]
+                            + (["flutter speed error (%)", "frequency error (%)"] if fl else [])
+                            + ["time (s)"]))
+        for key, label in (("needed", f"eps_t <= {c.get('target')}"),
+                           ("needed_flutter",
+                            f"flutter errors within {c.get('flutter_target')} %")):
+            if c.get(key):
+                parts.append(f"<p>Fewest lag states for {html.escape(label)}: " + ", ".join(
+                    f"{html.escape(m)} {n if n is not None else 'not reached'}"
+                    for m, n in c[key].items()) + ".</p>")
     parts.append("<h2>Run</h2>")
     parts.append(_table([[k, v] for k, v in s["times_s"].items()], ["step", "time (s)"]))
     parts.append(_table([[k, v] for k, v in s["versions"].items()], ["package", "version"]))

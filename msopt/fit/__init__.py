@@ -2,7 +2,16 @@
 
 from ._common import check_roots, default_roots
 from .als import default_D, fit_als, initial_D
-from .custom import A2Bound, Custom, MatchAt, RootBounds, SlopeAtZero, SymbolicApproximation
+from .custom import (
+    A2Bound,
+    Custom,
+    FlutterPoint,
+    MatchAt,
+    PreserveFlutter,
+    RootBounds,
+    SlopeAtZero,
+    SymbolicApproximation,
+)
 from .nlp import NLPSettings, default_root_bounds, fit_nlp, root_activity
 from .result import FitResult, evaluate_approximation, fit_errors, slope_at_zero
 from .roger import fit_roger
@@ -11,5 +20,5 @@ __all__ = [
     "FitResult", "fit_als", "fit_roger", "fit_nlp", "NLPSettings", "default_D", "initial_D",
     "default_roots", "default_root_bounds", "check_roots", "evaluate_approximation",
     "fit_errors", "slope_at_zero", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
-    "SymbolicApproximation", "root_activity",
+    "SymbolicApproximation", "root_activity", "FlutterPoint", "PreserveFlutter",
 ]

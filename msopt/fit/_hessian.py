@@ -51,20 +51,17 @@ class StructuredHessian(ca.Callback):
         y = np.concatenate([d.Q.real, d.Q.imag], axis=0).transpose(1, 2, 0).reshape(n_r * n_c, -1)
         self.Z, self.w2, self.y = Z, w2, y
         self.Hz = np.einsum("tl,la,lb->tab", w2, Z, Z)
+        # constraint entries: a scalar constraint is a weighted sum of lag-basis rows of
+        # terms (i, j): rows 0..2n_k-1 are the table's real and imaginary rows, 2n_k the
+        # slope at k = 0, then the real and imaginary rows of further k (b.basis_k)
+        starts = np.cumsum([0] + b.block_sizes)
+        ent = np.array([(i, j, row, starts[blk] + r, w) for blk, r, i, j, row, w in b.con_terms],
+                       dtype=float).reshape(-1, 5)
+        self.ci, self.cj, self.cl, self.cg = (ent[:, c].astype(int) for c in range(4))
+        self.cw = ent[:, 4]
+        self.k_extra = np.asarray(b.basis_k, dtype=float)
         if not self.free:
             self._set_roots(np.asarray(b.ap.R).ravel())
-        # constraint rows: per scalar constraint its term (i, j) and data row l
-        ci, cj, cl, cg = [], [], [], []
-        starts = np.cumsum([0] + b.block_sizes)
-        for blk, part, ell, idx in b.match_info:
-            for r, lin in enumerate(idx):
-                i, j = lin % n_r, lin // n_r  # column-major linear index
-                ci.append(i)
-                cj.append(j)
-                cl.append({"re": ell, "im": d.n_k + ell, "slope": 2 * d.n_k}[part])
-                cg.append(starts[blk] + r)
-        self.ci, self.cj = np.array(ci, dtype=int), np.array(cj, dtype=int)
-        self.cl, self.cg = np.array(cl, dtype=int), np.array(cg, dtype=int)
         gauge = [k for k, blk in enumerate(b.blocks) if blk[5] == "gauge"][0]
         self.g_gauge = np.arange(starts[gauge], starts[gauge] + m)
         self._pattern()
@@ -80,10 +77,18 @@ class StructuredHessian(ca.Callback):
         d2 = np.vstack([2 * k**2 * (3 * r**2 - k**2) / den**3,
                         2 * k * r * (3 * k**2 - r**2) / den**3])
         self.Phi1, self.Phi2 = d1, d2
-        # constraint rows: the table rows, then the slope at k = 0 (-1/r and derivatives)
-        self.Phic = np.vstack([self.Phi, -1.0 / r])
-        self.Phi1c = np.vstack([d1, 1.0 / r**2])
-        self.Phi2c = np.vstack([d2, -2.0 / r**3])
+        # constraint rows: the table rows, the slope at k = 0 (-1/r and derivatives), then
+        # the real and imaginary rows at the further k of the constraints
+        ke = self.k_extra[:, None]
+        de = ke**2 + r**2
+        ex0 = np.stack([ke**2 / de, -ke * r / de], axis=1).reshape(-1, r.size)
+        ex1 = np.stack([-2 * r * ke**2 / de**2, ke * (r**2 - ke**2) / de**2],
+                       axis=1).reshape(-1, r.size)
+        ex2 = np.stack([2 * ke**2 * (3 * r**2 - ke**2) / de**3,
+                        2 * ke * r * (3 * ke**2 - r**2) / de**3], axis=1).reshape(-1, r.size)
+        self.Phic = np.vstack([self.Phi, -1.0 / r, ex0])
+        self.Phi1c = np.vstack([d1, 1.0 / r**2, ex1])
+        self.Phi2c = np.vstack([d2, -2.0 / r**3, ex2])
         n_r, n_c, m = self.n_r, self.n_c, self.m
         w2, Z, Phi = self.w2, self.Z, self.Phi
         w2Phi = w2[:, :, None] * Phi[None]  # (T, L, m)
@@ -176,7 +181,7 @@ class StructuredHessian(ca.Callback):
         DR[:, ar, ar] += f * np.einsum("pj,ijp->ip", E, u1)
         ER[ar, :, ar] += f * np.einsum("ip,ijp->pj", D, u1)
         if self.ci.size:
-            lc = lam[self.cg]
+            lc = lam[self.cg] * self.cw
             ph1 = self.Phi1c[self.cl]  # (n_con, m)
             ph2 = self.Phi2c[self.cl]
             vc = v[self.ci, self.cj]  # (n_con, m)
@@ -266,7 +271,8 @@ class StructuredHessian(ca.Callback):
         DE = f * np.einsum("ijpq,iq,pj->ipqj", P, D, E)
         diag = f * u  # (n_r, n_c, m)
         if self.ci.size:
-            np.add.at(diag, (self.ci, self.cj), lam[self.cg][:, None] * self.Phic[self.cl])
+            np.add.at(diag, (self.ci, self.cj),
+                      (lam[self.cg] * self.cw)[:, None] * self.Phic[self.cl])
         DE[:, idx, idx, :] += diag.transpose(0, 2, 1)
         parts.append(DE.ravel())
         if self.free:

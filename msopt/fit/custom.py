@@ -8,6 +8,8 @@ sequence of them as ``extra``. Built-ins:
   columns, the paper's ``k_g = k_2`` trick done exactly);
 * :class:`A2Bound` - ``|A2_ij| <= c``;
 * :class:`RootBounds` - bounds on the free roots;
+* :class:`FlutterPoint` - the fitted forces reproduce a flutter point exactly, and
+  :class:`PreserveFlutter`, one such point for every p-k flutter crossing of a sweep;
 * :class:`Custom` - a user callable that receives a :class:`SymbolicApproximation`
   (the one place where CasADi expressions cross the API) and returns an
   expression with lower and upper bounds.
@@ -37,7 +39,7 @@ from ..aero import AeroData
 
 __all__ = [
     "SymbolicApproximation", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
-    "term_mask",
+    "FlutterPoint", "PreserveFlutter", "term_mask",
 ]
 
 
@@ -217,3 +219,111 @@ class Custom:
     lower: object = 0.0
     upper: object = 0.0
     name: str = "custom"
+
+
+@dataclass(frozen=True)
+class FlutterPoint:
+    """The fitted forces reproduce a flutter point (equalities, 2 n_s of them).
+
+    A flutter point (speed ``V_f``, frequency ``omega_f``, eigenvector ``phi_f``)
+    satisfies ``(-omega_f^2 M + i omega_f B + K - q_f Q(i k_f)) phi_f = 0`` with
+    ``k_f = omega_f b / V_f``. The constraint
+
+    .. math::
+
+        \\tilde Q_{ss}(i k_f)\\, \\phi_f = Q_{ss}(i k_f)\\, \\phi_f
+
+    (real and imaginary parts, ``Q(ik_f)`` interpolated as the p-k method does:
+    :class:`msopt.flutter.QInterpolator`) makes ``i omega_f`` an eigenvalue of the
+    state-space model at ``V_f`` with the same eigenvector: the model's flutter point
+    is the p-k one, at any density (the density only sets ``q_f``).
+
+    Parameters
+    ----------
+    speed : float
+        Flutter speed ``V_f`` (units of the data).
+    frequency : float
+        Flutter frequency ``omega_f`` (rad/s), > 0.
+    mode : array_like, shape (n_s,), complex
+        The flutter eigenvector ``phi_f`` (any scaling).
+    rho : float, optional
+        The density of the point (informative: reported with it).
+    """
+
+    speed: float
+    frequency: float
+    mode: object
+    rho: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "frequency"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"FlutterPoint.{name} must be positive, got {v!r}")
+            object.__setattr__(self, name, v)
+        phi = np.atleast_1d(np.asarray(self.mode, dtype=complex))
+        if phi.ndim != 1 or not np.isfinite(phi).all() or not np.abs(phi).max() > 0:
+            raise ValueError("FlutterPoint.mode must be a finite, non-zero 1-D vector")
+        object.__setattr__(self, "mode", phi)
+
+    def k(self, b: float) -> float:
+        """The reduced frequency ``omega_f b / V_f``."""
+        return self.frequency * b / self.speed
+
+    @property
+    def name(self) -> str:
+        return f"FlutterPoint(V={self.speed:.6g}, omega={self.frequency:.6g})"
+
+
+@dataclass(frozen=True)
+class PreserveFlutter:
+    """One :class:`FlutterPoint` per p-k flutter crossing of a sweep of the table.
+
+    Parameters
+    ----------
+    structure : msopt.aero.Structure
+    rho : float
+    velocities : array_like
+        The speed sweep of :func:`msopt.flutter.pk_flutter`.
+    interpolation : {"cubic", "linear"}
+        As for the p-k method.
+    first_only : bool
+        Keep only the lowest flutter point (default: every crossing of the sweep).
+
+    Notes
+    -----
+    The static behaviour needs no point of its own: with the k = 0 match (the default)
+    ``Q~(0) = Q(0)``, so static divergence and control effectiveness of the model are
+    those of the table.
+    """
+
+    structure: object
+    rho: float
+    velocities: object
+    interpolation: str = "cubic"
+    first_only: bool = False
+
+    def points(self, data: AeroData) -> list:
+        """The flutter points of the p-k sweep on ``data``.
+
+        Raises
+        ------
+        ValueError
+            No flutter crossing in the sweep.
+        """
+        from ..flutter import pk_flutter
+
+        res = pk_flutter(data, self.structure, self.rho, self.velocities,
+                         interpolation=self.interpolation)
+        if not res.flutter:
+            v = np.asarray(self.velocities, dtype=float)
+            raise ValueError(f"PreserveFlutter: no p-k flutter point between V = {v[0]:g} and "
+                             f"{v[-1]:g} to preserve")
+        pts = [FlutterPoint(speed=f["speed"], frequency=f["frequency_rad_s"], mode=phi,
+                            rho=self.rho)
+               for f, phi in zip(res.flutter, res.flutter_modes, strict=True)]
+        return pts[:1] if self.first_only else pts
+
+    @property
+    def name(self) -> str:
+        return "PreserveFlutter"

@@ -44,7 +44,9 @@ from .als import _rebalance, fit_als
 from .custom import (
     A2Bound,
     Custom,
+    FlutterPoint,
     MatchAt,
+    PreserveFlutter,
     RootBounds,
     SlopeAtZero,
     SymbolicApproximation,
@@ -202,7 +204,10 @@ class _Builder:
         blocks = []
         scales = []
         s_term = np.maximum(1.0, np.abs(data.Q).max(axis=0)).T.ravel()  # column-major
-        self.match_info = []  # (block index, "re"/"im", ell, column-major term indices)
+        # lag-basis rows of the constraints for the structured Hessian: (block, row in
+        # block, i, j, basis row, weight); basis rows beyond the table's at basis_k
+        self.con_terms = []
+        self.basis_k = []
         t = table
         # constraints that fix a variable (A0 = Re Q(0) at an exact k = 0, A0 = Q(0) on
         # rigid-body columns, A2 = 0) are equalities on that variable: Ipopt takes them
@@ -229,19 +234,19 @@ class _Builder:
             re, im = parts[ell]
             if re_mask.any():
                 idx = _lin(re_mask)
-                self.match_info.append((len(blocks), "re", ell, idx))
+                self._terms_rows(len(blocks), idx, ell)
                 blocks.append((re[idx] - ca.DM(data.Q[ell].real.T.ravel()[idx]), 0.0, 0.0,
                                f"Re match k={data.k[ell]:g}", True, "table"))
                 scales.append(s_term[idx])
             if im_mask.any():
                 idx = _lin(im_mask)
-                self.match_info.append((len(blocks), "im", ell, idx))
+                self._terms_rows(len(blocks), idx, n_k + ell)
                 blocks.append((im[idx] - ca.DM(data.Q[ell].imag.T.ravel()[idx]), 0.0, 0.0,
                                f"Im match k={data.k[ell]:g}", True, "table"))
                 scales.append(s_term[idx])
         if t.slope_set.any():  # rigid-body columns: slope at k = 0
             idx = _lin(t.slope_set)
-            self.match_info.append((len(blocks), "slope", -1, idx))
+            self._terms_rows(len(blocks), idx, 2 * n_k)
             blocks.append((ap.slope_at_zero()[idx] - ca.DM(t.slope_target.T.ravel()[idx]),
                            0.0, 0.0, "slope at k=0 (rigid body)", True, "table"))
             scales.append(s_term[idx])
@@ -258,11 +263,14 @@ class _Builder:
             scales.append(np.ones(m - 1))
         n_before = len(blocks)
         q_max = max(1.0, float(np.abs(data.Q).max()))
+        self._blocks = blocks  # the extras' structured rows are numbered from here
         for c in extras:
             new = self._extra(c, ap, parts)
             blocks.extend(new)
             scales.extend(np.full(b[0].shape[0], q_max) for b in new)
         self.n_extra = len(blocks) - n_before
+        # the structured Hessian knows every built-in constraint; a Custom one needs AD
+        self.structured = not any(isinstance(c, Custom) for c in extras)
         self.blocks = blocks
         self.g_scale = np.concatenate(scales)
 
@@ -286,6 +294,23 @@ class _Builder:
         self.settings = settings
         self._solver = None
         self._scale = None
+
+    def _row(self, part: str, k: float) -> int:
+        """Lag-basis row of the real or imaginary part at k (a table row when k is
+        tabulated, else a further row)."""
+        n_k = self.data.n_k
+        hit = np.flatnonzero(self.data.k == k)
+        if hit.size:
+            return int(hit[0]) + (n_k if part == "im" else 0)
+        if k not in self.basis_k:
+            self.basis_k.append(k)
+        return 2 * n_k + 1 + 2 * self.basis_k.index(k) + (part == "im")
+
+    def _terms_rows(self, block, idx, row, weight=1.0):
+        """One constraint row per term (column-major linear indices), on basis ``row``."""
+        n_r = self.n_r
+        for r, lin in enumerate(idx):
+            self.con_terms.append((block, r, lin % n_r, lin // n_r, row, weight))
 
     def _extra(self, c, ap, parts):
         ca, data = self.ca, self.data
@@ -313,12 +338,16 @@ class _Builder:
             idx = _lin(mask)
             out = []
             if c.part in ("real", "both"):
+                self._terms_rows(len(self._blocks) + len(out), idx, self._row("re", k))
                 out.append((re[idx] - ca.DM(target.real.T.ravel()[idx]), 0.0, 0.0,
                             c.name, True, "extra"))
             if c.part in ("imag", "both"):
+                self._terms_rows(len(self._blocks) + len(out), idx, self._row("im", k))
                 out.append((im[idx] - ca.DM(target.imag.T.ravel()[idx]), 0.0, 0.0,
                             c.name, True, "extra"))
             return out
+        if isinstance(c, FlutterPoint):
+            return self._flutter_point(c, ap)
         if isinstance(c, SlopeAtZero):
             mask = term_mask(data, c.terms, c.columns, c.rows)
             both = mask & self.table.slope_set
@@ -336,6 +365,7 @@ class _Builder:
             else:
                 target = np.broadcast_to(np.asarray(c.value, dtype=float), (n_r, n_c))
             idx = _lin(mask)
+            self._terms_rows(len(self._blocks), idx, 2 * data.n_k)
             return [(ap.slope_at_zero()[idx] - ca.DM(target.T.ravel()[idx]), 0.0, 0.0,
                      c.name, True, "extra")]
         if isinstance(c, A2Bound):
@@ -370,9 +400,43 @@ class _Builder:
                 )
             return [(expr, lb, ub, c.name, bool(np.all(lb == ub)), "extra")]
         raise TypeError(
-            f"extra constraints must be MatchAt, SlopeAtZero, A2Bound, RootBounds or Custom, "
-            f"got {type(c).__name__}"
+            f"extra constraints must be MatchAt, SlopeAtZero, A2Bound, RootBounds, "
+            f"FlutterPoint, PreserveFlutter or Custom, got {type(c).__name__}"
         )
+
+    def _flutter_point(self, c: FlutterPoint, ap):
+        """``Q~_ss(ik_f) phi = Q_ss(ik_f) phi``: real rows, then imaginary rows."""
+        from ..flutter import QInterpolator
+
+        ca, data = self.ca, self.data
+        n = data.n_s
+        if c.mode.size != n:
+            raise ValueError(f"{c.name}: mode has {c.mode.size} entries, the table has "
+                             f"n_s = {n} structural modes")
+        k = c.k(data.b)
+        phi = c.mode / c.mode[np.argmax(np.abs(c.mode))]  # largest entry 1 (real)
+        t = self.table
+        hit = np.flatnonzero(data.k == k)
+        if hit.size:
+            ell = int(hit[0])
+            re_on = (t.kf_index[:n, :n] == ell) | (t.k0[:n, :n] & (t.k0_index == ell))
+            if re_on.all() and (t.kg_index[:n, :n] == ell).all():
+                raise ValueError(f"{c.name} is at a tabulated k = {k:g} where the table "
+                                 f"constraints already match every structural term")
+        target = QInterpolator(data)(k) @ phi
+        re, im = ap.Q(k)
+        pr, pi = ca.DM(phi.real), ca.DM(phi.imag)
+        rre = ca.mtimes(re[:n, :n], pr) - ca.mtimes(im[:n, :n], pi) - ca.DM(target.real)
+        rim = ca.mtimes(re[:n, :n], pi) + ca.mtimes(im[:n, :n], pr) - ca.DM(target.imag)
+        b0 = len(self._blocks)
+        row_re, row_im = self._row("re", k), self._row("im", k)
+        for i in range(n):
+            for j in range(n):
+                self.con_terms += [(b0, i, i, j, row_re, phi[j].real),
+                                   (b0, i, i, j, row_im, -phi[j].imag),
+                                   (b0 + 1, i, i, j, row_re, phi[j].imag),
+                                   (b0 + 1, i, i, j, row_im, phi[j].real)]
+        return [(rre, 0.0, 0.0, c.name, True, "extra"), (rim, 0.0, 0.0, c.name, True, "extra")]
 
     def _check_duplicate(self, ell, mask, part, target):
         t = self.table
@@ -425,7 +489,7 @@ class _Builder:
             nlp = {"x": self.x, "p": self.p, "f": self.obj_raw / scale, "g": self.g_scaled}
             if s.hessian == "gauss-newton":
                 opts["hess_lag"] = self._gauss_newton(scale)
-            elif s.hessian == "exact" and self.n_extra == 0:
+            elif s.hessian == "exact" and self.structured:
                 from ._hessian import StructuredHessian
 
                 self._hess_cb = StructuredHessian(self, scale)  # kept alive with the solver
@@ -636,8 +700,9 @@ def fit_nlp(
 
     t0 = time.perf_counter()
     settings = settings or NLPSettings()
-    extra = tuple(extra)
     table, W, wname = prepare(data, constraints, weighting)
+    extra = tuple(x for c in extra
+                  for x in (c.points(data) if isinstance(c, PreserveFlutter) else [c]))
     if (roots is None) == (lags is None):
         raise ValueError("give exactly one of roots (the root values) or lags (their number)")
     R0 = check_roots(default_roots(data, lags) if roots is None else roots)

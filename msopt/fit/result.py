@@ -187,6 +187,8 @@ class FitResult(OptimizeResult):
             "n_lag_states": int(self.n_lag_states),
             "roots": [float(r) for r in self.roots],
             "root_activity": list(self.get("root_activity", [])),
+            "extra_violations": {k: float(v) for k, v in self.get("extra_violations",
+                                                                  {}).items()},
             "eps_total": float(self.eps_total),
             "column_errors": [float(x) for x in self.column_errors],
             "max_constraint_violation": float(self.max_constraint_violation),
