@@ -8,7 +8,15 @@
     (target under 5 minutes and 4 GiB). Each (c) case runs in its own process so
     that its peak resident memory is its own.
 
-Run: ``python benchmarks/bench_fit.py [a|b|c ...]`` (all by default).
+(d) HA145B free-root NLP, m = 8, against scikit-rf's vector fitting with 3 real poles per
+    column (constant and proportional terms; 30 states), the same run: time ratio
+    (needs ``pip install scikit-rf``; skipped without it);
+(e) free-root NLP at m = 8 and 12 on the fighter and the transport (real DLM tables):
+    status, time, eps_t;
+(f) roll wing, m = 6, the problem file with physical weights (V = 5400 in/s, min_gain
+    0.001) against the same with normalized weights: build times, status, flutter errors.
+
+Run: ``python benchmarks/bench_fit.py [a|b|c|d|e|f ...]`` (all by default).
 """
 
 from __future__ import annotations
@@ -106,11 +114,100 @@ def bench_c():
               f"{r['status']:>22} {r['it']:5d} {r['wall_s']:7.1f} {r['peak_gib']:9.2f}")
 
 
+def bench_d():
+    import problems
+    from msopt.fit import fit_nlp
+
+    try:
+        import skrf
+        from skrf.vectorFitting import VectorFitting
+    except ImportError:
+        print("(d) skipped: scikit-rf is not installed (pip install scikit-rf)")
+        return
+    p = problems.load("ha145b")
+    d = p.aero
+    W = 1.0 / np.maximum(np.abs(d.Q).max(axis=0), 1.0)
+    f = np.maximum(d.k, 1e-9)  # vector fitting's frequency axis: k as "Hz"
+    ntw = skrf.Network(frequency=skrf.Frequency.from_f(f, unit="hz"), s=np.asarray(d.Q))
+    t_vf, t_ms = [], []
+    for _ in range(3):
+        vf = VectorFitting(ntw)
+        t = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vf.vector_fit(n_poles_real=3, n_poles_cmplx=0, fit_proportional=True)
+        t_vf.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        r = fit_nlp(d, lags=8, constraints=p.constraints, free_roots=True)
+        t_ms.append(time.perf_counter() - t)
+    Qv = np.stack([[vf.get_model_response(i, j, freqs=f) for j in range(d.n_cols)]
+                   for i in range(d.n_rows)]).transpose(2, 0, 1)
+    eps_vf = float(np.sqrt(((np.abs(Qv - d.Q) * W) ** 2).sum()))
+    tv, tm = np.median(t_vf), np.median(t_ms)
+    print("(d) HA145B: msopt free-root NLP (8 lag states) against vector fitting (3 real "
+          "poles x 10 columns = 30 states), medians of 3")
+    print(f"    vector fitting: eps_t {eps_vf:.4f} in {1e3 * tv:.1f} ms; msopt: eps_t "
+          f"{r.eps_total:.4f} ({r.solver_status}, {r.nit} Ipopt iterations) in {tm:.2f} s; "
+          f"time ratio {tm / tv:.0f}")
+
+
+def bench_e():
+    import problems
+    from msopt.fit import fit_nlp
+
+    print("(e) free-root NLP on the real DLM tables (problem constraints, one start)")
+    print(f"{'problem':>10} {'m':>3} {'eps_t':>9} {'status':>28} {'it':>5} {'wall s':>7}")
+    for name in ("fighter", "transport"):
+        p = problems.load(name)
+        eps = {}
+        for m in (8, 12):
+            t = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                r = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True)
+            eps[m] = r.eps_total
+            print(f"{name:>10} {m:3d} {r.eps_total:9.5f} {r.solver_status:>28} {r.nit:5d} "
+                  f"{time.perf_counter() - t:7.1f}")
+        print(f"{'':>10} eps_t m = 8 -> 12: {100 * (eps[12] / eps[8] - 1):+.1f} %")
+
+
+def bench_f():
+    import tempfile
+    from pathlib import Path
+
+    import problems
+    from msopt.build import build
+
+    base = (Path(problems.__file__).with_name("roll_wing.toml").read_text()
+            .replace("lags = 8", "lags = 6"))
+    phys = base.replace('method = "normalized"', 'method = "physical"\nvelocity = 5400.0\n'
+                                                 'min_gain = 0.001')
+    print("(f) roll wing, m = 6, free roots: normalized against physical weights (build)")
+    out = {}
+    for label, text in (("normalized", base), ("physical", phys)):
+        with tempfile.TemporaryDirectory() as tmp:
+            f = Path(tmp) / "p.toml"
+            f.write_text(text.replace('source = "roll_wing"',
+                                      f'source = "{Path(problems.__file__).parent}/roll_wing.npz"'))
+            t = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                res = build(f, out=Path(tmp) / "o")
+            out[label] = time.perf_counter() - t
+            s = res.summary
+            e = s["flutter"]["error_pct"]
+            print(f"{label:>11}: {s['fit']['solver_status']}, build {out[label]:.1f} s, "
+                  f"flutter speed {e['speed_pct']:+.3f} %, frequency {e['frequency_pct']:+.3f} %")
+    print(f"{'':>11}  build time ratio physical / normalized: "
+          f"{out['physical'] / out['normalized']:.2f}")
+
+
 if __name__ == "__main__":
     if len(sys.argv) > 2 and sys.argv[1] == "_c":
         _one_c(sys.argv[2])
         sys.exit(0)
-    which = sys.argv[1:] or ["a", "b", "c"]
+    which = sys.argv[1:] or ["a", "b", "c", "d", "e", "f"]
     for w in which:
-        {"a": bench_a, "b": bench_b, "c": bench_c}[w]()
+        {"a": bench_a, "b": bench_b, "c": bench_c, "d": bench_d, "e": bench_e,
+         "f": bench_f}[w]()
         print()

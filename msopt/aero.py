@@ -35,7 +35,7 @@ def _check_finite(name: str, a: np.ndarray) -> None:
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(
             f"{name} has {int(bad.sum())} non-finite value(s); first at index {idx}: "
-            f"{a[idx]!r}"
+            f"{a[idx].item()!r}"
         )
 
 
@@ -107,15 +107,15 @@ class AeroData:
         _check_finite("k", k)
         if (k < 0).any():
             i = int(np.argmax(k < 0))
-            raise ValueError(f"k must be non-negative; k[{i}] = {k[i]!r}")
+            raise ValueError(f"k must be non-negative; k[{i}] = {float(k[i])!r}")
         dk = np.diff(k)
         if (dk == 0).any():
             i = int(np.argmax(dk == 0))
-            raise ValueError(f"k has a duplicated value: k[{i}] = k[{i + 1}] = {k[i]!r}")
+            raise ValueError(f"k has a duplicated value: k[{i}] = k[{i + 1}] = {float(k[i])!r}")
         if (dk < 0).any():
             i = int(np.argmax(dk < 0))
             raise ValueError(
-                f"k must be sorted increasing; k[{i}] = {k[i]!r} > k[{i + 1}] = {k[i + 1]!r}"
+                f"k must be sorted increasing; k[{i}] = {float(k[i])!r} > k[{i + 1}] = {float(k[i + 1])!r}"
             )
         Q = np.asarray(self.Q)
         if not np.issubdtype(Q.dtype, np.number):

@@ -257,6 +257,13 @@ def _check_fit(fit: FitResult, structure: Structure):
     if structure.n_s != d.n_s:
         raise ValueError(f"structure has {structure.n_s} modes but the fit has n_s = {d.n_s}")
     check_positive_definite("M (generalized mass)", structure.M)
+    if d.n_g:
+        g = np.asarray(fit.A2)[:, d.n_s + d.n_c:]
+        if np.abs(g).max() > 1e-12 * max(float(np.abs(fit.A2).max()), 1e-300):
+            raise ValueError(
+                "the fit has A2 != 0 on the gust columns (gust_a2_zero=False): the state-space "
+                "model has no w'' input to carry it (Eq. 11-12 with A_g2 = 0); fit with "
+                "Constraints(gust_a2_zero=True), the default")
     if d.n_c:
         if structure.Msc is None or structure.Msc.shape != (d.n_s, d.n_c):
             raise ValueError(

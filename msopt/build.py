@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import platform
 import time
 import warnings
@@ -134,7 +135,7 @@ def _extras(spec: BuildSpec, problem=None, rho=None, velocities=None):
     return out
 
 
-def _weighting(spec: BuildSpec, problem, rho):
+def _weighting(spec: BuildSpec, problem, rho, checked):
     """The weighting of the file: a name, or physical weights from its sensors, actuators,
     control gains and gust points (Eq. 33-49)."""
     w = spec.weighting
@@ -148,12 +149,9 @@ def _weighting(spec: BuildSpec, problem, rho):
         if not (spec.sensors and "gains" in spec.control):
             raise ValueError("physical weighting of control columns needs [[sensors]] and "
                              "[control] gains (Eq. 39)")
-        acts = [Actuator.from_poles(a["real_pole"], a["omega"], a["zeta"])
-                for a in spec.actuators]
-        sens = [x["psi"] for x in spec.sensors]
-        law = static_control_law(spec.control["gains"], actuators=acts,
-                                 sensor_kinds=[x.get("kind", "displacement")
-                                               for x in spec.sensors],
+        sens = [x.psi for x in checked["sensors"]]
+        law = static_control_law(spec.control["gains"], actuators=checked["actuators"],
+                                 sensor_kinds=[x.kind for x in checked["sensors"]],
                                  min_gain=w.get("min_gain"))
     pw = PhysicalWeighting(problem.structure, rho=rho, V=w["velocity"], sensors=sens,
                            control_law=law, gust_points=w.get("gust_points"),
@@ -164,6 +162,69 @@ def _weighting(spec: BuildSpec, problem, rho):
     for w_ in caught:
         log.warning("%s", w_.message)
     return pw
+
+
+def _check_writable(outdir: Path) -> None:
+    """The output directory can be written (or created): else a BuildError, before any
+    work and without creating anything."""
+    existing = outdir
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise BuildError("output", f"cannot write to {str(outdir)!r}: {str(existing)!r} is a "
+                                   f"file, not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise BuildError("output", f"cannot write to {str(outdir)!r}: {str(existing)!r} is "
+                                   f"not writable")
+
+
+def _check_inputs(spec: BuildSpec, problem, rho, velocities) -> dict:
+    """Every input the later steps use, checked before the fit: the flight condition,
+    sensors, actuators (matched to the surfaces by name) and the control gains."""
+    d = problem.aero
+    rho = float(rho)
+    if not np.isfinite(rho) or rho <= 0:
+        raise ValueError(f"[flight] rho (air density) must be positive, got {rho!r}")
+    v = np.atleast_1d(np.asarray(velocities, dtype=float))
+    if v.size < 2 or not np.isfinite(v).all() or (v <= 0).any() or (np.diff(v) <= 0).any():
+        raise ValueError(f"[flight] velocities must be at least 2 increasing positive speeds, "
+                         f"got {np.array2string(v, threshold=8)}")
+    vr = spec.flight.get("reference_velocity")
+    if vr is not None and not (np.isfinite(vr) and vr > 0):
+        raise ValueError(f"[flight] reference_velocity must be positive, got {vr!r}")
+    sensors = []
+    for i, x in enumerate(spec.sensors):
+        if "name" not in x or "psi" not in x:
+            raise ValueError(f"[[sensors]] {i}: needs name and psi")
+        sen = Sensor(x["name"], x["psi"], x.get("kind", "displacement"))
+        if sen.psi.size != d.n_s:
+            raise ValueError(f"[[sensors]] {x['name']!r}: psi has {sen.psi.size} entries, the "
+                             f"table has n_s = {d.n_s} modes")
+        sensors.append(sen)
+    surfaces = [d.col_labels[j] for j in d.control_columns]
+    acts = spec.actuators
+    if acts:
+        if len(acts) != d.n_c:
+            raise ValueError(f"[[actuators]]: {len(acts)} given, the table has {d.n_c} control "
+                             f"surfaces {surfaces}")
+        named = [a.get("surface") for a in acts]
+        if any(n is not None for n in named):
+            unknown = [n for n in named if n not in surfaces]
+            if unknown or sorted(named) != sorted(surfaces):
+                raise ValueError(f"[[actuators]] surface names {named} must name each control "
+                                 f"surface of the table once: {surfaces}")
+            acts = sorted(acts, key=lambda a: surfaces.index(a["surface"]))
+        for a in acts:
+            for key in ("real_pole", "omega", "zeta"):
+                if key not in a:
+                    raise ValueError(f"[[actuators]] {a.get('surface', '?')}: needs {key}")
+    actuators = [Actuator.from_poles(a["real_pole"], a["omega"], a["zeta"]) for a in acts]
+    if "gains" in spec.control:
+        G = np.atleast_2d(np.asarray(spec.control["gains"], dtype=float))
+        if G.shape != (d.n_c, len(sensors)):
+            raise ValueError(f"[control] gains must have shape (n_c, n_sensors) = "
+                             f"({d.n_c}, {len(sensors)}), got {G.shape}")
+    return {"sensors": sensors, "actuators": actuators}
 
 
 def _versions() -> dict:
@@ -188,6 +249,8 @@ def _step(name, fn, progress):
     t = time.perf_counter()
     try:
         out = fn()
+    except KeyboardInterrupt as exc:
+        raise KeyboardInterrupt(f"in the build step {name!r}") from exc
     except (ValueError, TypeError, OSError, np.linalg.LinAlgError) as exc:
         raise BuildError(name, str(exc)) from exc
     log.info("%s: %.2f s", name, time.perf_counter() - t)
@@ -218,6 +281,16 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
     BuildError
         A step failed (``.step`` names it); outputs written before it are kept.
     """
+    outputs = {}
+    try:
+        return _build(spec, out, progress, outputs)
+    except KeyboardInterrupt as exc:
+        done = ", ".join(sorted(str(p.name) for p in outputs.values())) or "none"
+        raise KeyboardInterrupt(f"{exc}; files written so far: {done}; the build is "
+                                f"incomplete (no summary.json or report.html)") from None
+
+
+def _build(spec, out, progress, outputs) -> BuildResult:
     progress = progress or (lambda msg: None)
     if spec is None:
         spec = default_problem_file()
@@ -226,17 +299,9 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
     outdir = Path(out if out is not None else spec.output.get("dir", "msopt-out"))
     t_all = time.perf_counter()
     times = {}
-    outputs = {}
 
-    # 0. output directory (fail before the work)
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
-        probe = outdir / ".msopt-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise BuildError("output", f"cannot write to {str(outdir)!r}: {exc.strerror or exc}"
-                         ) from None
+    # 0. output directory: writable (checked before the work, created at the first file)
+    _check_writable(outdir)
     figs_dir = outdir / "figures"
 
     # 1. load
@@ -263,7 +328,9 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
     if velocities is None:
         raise BuildError("load", "no flutter sweep: set [flight] velocities")
     cons = spec_constraints(spec, problem.constraints)
-    weighting = _step("weights", lambda: _weighting(spec, problem, rho), progress)
+    checked = _step("check inputs", lambda: _check_inputs(spec, problem, rho, velocities),
+                    progress)
+    weighting = _step("weights", lambda: _weighting(spec, problem, rho, checked), progress)
 
     # 2. fit
     f = spec.fit
@@ -304,6 +371,7 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
     t = time.perf_counter()
     fit = _step("fit", do_fit, progress)
     times["fit"] = time.perf_counter() - t
+    outdir.mkdir(parents=True, exist_ok=True)
     fit.save(outdir / "fit.npz")
     outputs["fit"] = outdir / "fit.npz"
 
@@ -319,10 +387,12 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
     V_ref = spec.flight.get("reference_velocity", float(np.median(velocities)))
 
     # 4. state-space model
-    sensors = [Sensor(s["name"], s["psi"], s.get("kind", "displacement")) for s in spec.sensors]
+    sensors = checked["sensors"]
 
     def do_model():
-        return ase_model(fit, problem.structure, FlightCondition(rho, V_ref), sensors=sensors)
+        return ase_model(fit, problem.structure, FlightCondition(rho, V_ref), sensors=sensors,
+                         modal_outputs=spec.model.get("modal_outputs", False),
+                         force_inputs=spec.model.get("force_inputs", False))
 
     t = time.perf_counter()
     model = _step("state-space model", do_model, progress)
@@ -334,9 +404,7 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
         def do_cl():
             if not (spec.actuators and "gains" in spec.control):
                 raise ValueError("a closed loop needs [[actuators]] and [control] gains")
-            acts = [Actuator.from_poles(a["real_pole"], a["omega"], a["zeta"])
-                    for a in spec.actuators]
-            return closed_loop(model, acts, spec.control["gains"])
+            return closed_loop(model, checked["actuators"], spec.control["gains"])
 
         cl = _step("closed loop", do_cl, progress)
         np.savez_compressed(outdir / "closed_loop.npz", A=cl.A, B=cl.B, C=cl.C, D=cl.D,

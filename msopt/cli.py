@@ -8,6 +8,7 @@ import logging
 import sys
 import warnings
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -102,7 +103,8 @@ def _parser() -> argparse.ArgumentParser:
                         "problem's sweep (all crossings, or the first), at its density")
     f.add_argument("--rtol", type=float,
                    help="als: relative-improvement tolerance of the cycles (default 1e-7)")
-    f.add_argument("--out", help="write the fit to this .npz file")
+    f.add_argument("--out", help="write the fit to this file (exactly this name; in an "
+                                  "existing directory: DIR/fit.npz)")
 
     c = sub.add_parser(
         "compare", parents=[common],
@@ -145,6 +147,7 @@ def _parser() -> argparse.ArgumentParser:
     fl.add_argument("--k", type=_floats, help=".op4 only: comma-separated reduced frequencies")
     fl.add_argument("--b", type=float, help=".op4 only: reference semichord")
     fl.add_argument("--json", action="store_true", help="print one JSON object")
+    fl.add_argument("--quiet", action="store_true", help="no progress output on stderr")
     bd = sub.add_parser(
         "build",
         help="problem file -> fit -> state-space model -> checks -> report (the main job)",
@@ -282,7 +285,8 @@ def _cmd_fit(args) -> int:
     out["source"] = str(args.source)
     out["constraints"] = res.constraints.describe().splitlines()
     if args.out:
-        path = res.save(args.out)
+        target = Path(args.out)
+        path = res.save(target / "fit.npz" if target.is_dir() else target)
         out["out"] = str(path)
     if args.json:
         print(json.dumps(out, indent=2))
@@ -391,9 +395,16 @@ def _cmd_flutter(args) -> int:
         raise ValueError("no velocities: give --velocities V1:V2:N (the source has none)")
     if rho is None:
         raise ValueError("no air density: give --rho (the source has none)")
+    if not (np.isfinite(rho) and rho > 0):
+        raise ValueError(f"--rho (air density) must be positive, got {rho!r}")
     if problem.structure is None:
         raise ValueError("the source has no structure (M, K): flutter needs it")
+    v = np.asarray(v, dtype=float)
+    if v.size < 2 or (v <= 0).any() or (np.diff(v) <= 0).any():
+        raise ValueError(f"--velocities must be at least 2 increasing positive speeds, got "
+                         f"{np.array2string(v, threshold=6)}")
     units = problem.aero.units
+    show = _progress(args.quiet, "msopt flutter")
     extra = {}
     if args.method == "pk":
         if args.model:
@@ -406,11 +417,16 @@ def _cmd_flutter(args) -> int:
                 raise ValueError(f"{args.model}: fit has n_s = {fit.data.n_s}, the source "
                                  f"{problem.aero.n_s}")
         else:
+            show(f"fit: free-root NLP with {args.lags} lags (give --model to use a saved fit)")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 fit = fit_nlp(problem.aero, lags=args.lags, constraints=problem.constraints,
                               free_roots=True)
-        res = statespace_flutter(fit, problem.structure, rho=rho, velocities=v, units=units)
+            show(f"fit: eps_t {fit.eps_total:.5g} ({fit.solver_status})")
+        res = statespace_flutter(fit, problem.structure, rho=rho, velocities=v, units=units,
+                                 callback=lambda i, n: show(f"state space: speed {i}/{n}")
+                                 if i % 10 == 0 or i == n else None)
+        _progress_end(args.quiet)
         extra = {"model": {"method": fit.method, "n_lag_states": int(fit.n_lag_states),
                            "eps_total": float(fit.eps_total),
                            "roots": [float(r) for r in fit.roots]}}
@@ -537,6 +553,12 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return commands[args.command](args)
+    except KeyboardInterrupt as exc:
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")
+        detail = f" ({exc})" if str(exc) else ""
+        print(f"msopt: interrupted{detail}", file=sys.stderr)
+        return 130
     except (ValueError, TypeError, OSError, BuildError) as exc:
         if args.debug:
             raise

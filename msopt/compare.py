@@ -70,6 +70,17 @@ class SerialExecutor:
         """Nothing to release."""
 
 
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """End a process pool now: cancel what has not started, terminate the workers."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=2.0)
+
+
 def _flutter_errors(res, check, baseline):
     """State-space flutter errors (%) of a fit against the p-k baseline point."""
     from .flutter import compare_flutter, statespace_flutter
@@ -202,7 +213,7 @@ def compare(
     constraints=None,
     weighting="normalized",
     target: float | None = None,
-    methods: Sequence[str] = METHODS,
+    methods: Sequence[str] | None = None,
     settings: NLPSettings | None = None,
     starts: int = 1,
     seed: int = 0,
@@ -224,8 +235,9 @@ def compare(
         As for the fits.
     target : float, optional
         eps_t to reach; fills ``needed``.
-    methods : sequence of str
-        Any of :data:`METHODS`.
+    methods : sequence of str, optional
+        Any of :data:`METHODS`; default all of them (``nlp_preserve`` only with a flutter
+        check).
     settings : NLPSettings, optional
         Settings of both NLP fits (``max_iter`` is their Ipopt iteration cap).
     starts, seed
@@ -250,6 +262,8 @@ def compare(
     -------
     ComparisonResult
     """
+    if methods is None:
+        methods = [m for m in METHODS if flutter is not None or m != "nlp_preserve"]
     lags = [int(m) for m in lags]
     if not lags or min(lags) < 1:
         raise ValueError(f"lags must be positive integers, got {lags}")
@@ -278,17 +292,23 @@ def compare(
         n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(lags))
         executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
     try:
-        futures = [
-            executor.submit(_compare_one, data, m, constraints, weighting, settings, starts,
-                            seed, als_max_iter, tuple(methods), flutter, baseline)
-            for m in lags
-        ]
+        args = (constraints, weighting, settings, starts, seed, als_max_iter, tuple(methods),
+                flutter, baseline)
+        if isinstance(executor, SerialExecutor):  # one at a time, so progress shows each m
+            futures = (executor.submit(_compare_one, data, m, *args) for m in lags)
+        else:
+            futures = [executor.submit(_compare_one, data, m, *args) for m in lags]
         rows = []
         for i, f in enumerate(futures):
             done = f.result()
             rows.extend(done)
             if callback is not None:
-                callback(i + 1, len(futures), done)
+                callback(i + 1, len(lags), done)
+    except KeyboardInterrupt:
+        if own and isinstance(executor, ProcessPoolExecutor):
+            _stop_pool(executor)
+            own = False
+        raise
     finally:
         if own:
             executor.shutdown()

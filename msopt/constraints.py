@@ -240,8 +240,8 @@ class Constraints:
         if data_k0.any() and k0_index < 0:
             raise ValueError(
                 f"k0 (match at k = 0) requested but the table has no k = 0 point: k[0] = "
-                f"{data.k[0]!r} > k0_tol = {self.k0_tol!r}; tabulate k = 0, pass k0_tol >= "
-                f"{data.k[0]!r} to accept k[0] as the k = 0 point, or set k0=False"
+                f"{float(data.k[0])!r} > k0_tol = {self.k0_tol!r}; tabulate k = 0, pass k0_tol >= "
+                f"{float(data.k[0])!r} to accept k[0] as the k = 0 point, or set k0=False"
             )
 
         def to_index(name, vals):

@@ -1,5 +1,6 @@
-"""Figures (matplotlib, no display needed). Each function returns a Figure; nothing here
-fits, solves or writes files except :func:`save`."""
+"""Figures (matplotlib, no display needed). Each function draws on the axes it is given or
+on a new figure, and returns the figure; nothing here fits, solves, selects a matplotlib
+backend or writes files except :func:`save`."""
 
 from __future__ import annotations
 
@@ -10,29 +11,77 @@ import numpy as np
 
 __all__ = [
     "important_terms", "fit_curves", "column_errors", "vg_vf", "root_locus", "compare_chart",
-    "save",
+    "save", "speed_unit",
 ]
 
 
-def _plt():
-    import matplotlib
+def _figure(nrows, ncols, figsize, axes=None, **kw):
+    """The figure and a 2-D array of axes: the caller's ``axes`` (any shape that holds
+    ``nrows * ncols``), or a new figure. New figures are ``matplotlib.figure.Figure``
+    objects, made without pyplot: nothing here selects a backend or keeps global state
+    (a notebook shows a returned figure; :func:`save` writes one)."""
+    if axes is not None:
+        ax = np.asarray(axes, dtype=object).reshape(nrows, ncols)
+        return ax[0, 0].figure, ax
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize)
+    return fig, np.asarray(fig.subplots(nrows, ncols, squeeze=False, **kw), dtype=object)
 
 
 def important_terms(fit, n: int = 4) -> list[tuple[int, int]]:
-    """The ``n`` terms with the largest weighted magnitude (Eq. 32), largest first."""
+    """``n`` important terms in different columns: each column's term with the largest
+    weighted magnitude (Eq. 32), the columns ordered by it, ties (normalized weights make
+    many terms 1) broken by the unweighted magnitude."""
+    Q = np.abs(fit.data.Q).max(axis=0)
     qbar = (fit.weights * np.abs(fit.data.Q)).max(axis=0)
-    order = np.argsort(-qbar, axis=None, kind="stable")[:n]
-    return [tuple(int(x) for x in np.unravel_index(i, qbar.shape)) for i in order]
+    best = []
+    for j in range(qbar.shape[1]):
+        i = int(np.lexsort((-Q[:, j], -qbar[:, j]))[0])
+        best.append((qbar[i, j], Q[i, j], i, j))
+    best.sort(key=lambda t: (-t[0], -t[1], t[3]))
+    return [(i, j) for _, _, i, j in best[:n]]
 
 
-def fit_curves(fit, terms=None):
-    """Tabulated points and the fitted curve in the complex plane (the paper's Fig. 7)."""
-    plt = _plt()
+def speed_unit(units: str) -> str:
+    """The speed unit of a unit system string (``"in,lbf,s"`` -> ``"in/s"``)."""
+    u = (units or "").strip()
+    if u.upper() == "SI":
+        return "m/s"
+    parts = [x.strip() for x in u.split(",")]
+    if len(parts) >= 3 and parts[0] and parts[-1]:
+        return f"{parts[0]}/{parts[-1]}"
+    return "units of the data"
+
+
+def _label_k(ax, points, labels):
+    """Annotate the tabulated k of points, skipping those too close to the last one
+    labelled (2.5 % of the axis span)."""
+    pts = np.asarray(points)
+    span = max(float(np.ptp(pts.real)), float(np.ptp(pts.imag)), 1e-300)
+    last = None
+    for q, lab in zip(pts, labels, strict=True):
+        if last is not None and abs(q - last) < 0.025 * span:
+            continue
+        ax.annotate(lab, (q.real, q.imag), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        last = q
+
+
+def fit_curves(fit, terms=None, *, axes=None):
+    """Tabulated points and the fitted curve in the complex plane (the paper's Fig. 7).
+
+    Parameters
+    ----------
+    fit : FitResult
+    terms : sequence of (int, int), optional
+        Terms to draw (default :func:`important_terms`).
+    axes : sequence of matplotlib Axes, optional
+        One per term (default a new figure, two columns).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     terms = terms or important_terms(fit)
     d = fit.data
     kk = np.linspace(0.0, float(d.k[-1]), 400)
@@ -40,13 +89,13 @@ def fit_curves(fit, terms=None):
     n = len(terms)
     cols = min(n, 2)
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(5.5 * cols, 4.2 * rows), squeeze=False)
+    if axes is not None:
+        rows, cols = 1, len(terms)
+    fig, axes = _figure(rows, cols, (5.5 * cols, 4.2 * rows), axes)
     for ax, (i, j) in zip(axes.ravel(), terms, strict=False):
         ax.plot(Qf[:, i, j].real, Qf[:, i, j].imag, "-", label=f"{fit.method} fit")
         ax.plot(d.Q[:, i, j].real, d.Q[:, i, j].imag, "o", label="table")
-        for kk_, q in zip(d.k, d.Q[:, i, j], strict=True):
-            ax.annotate(f"{kk_:g}", (q.real, q.imag), fontsize=7, xytext=(3, 3),
-                        textcoords="offset points")
+        _label_k(ax, d.Q[:, i, j], [f"{kk_:g}" for kk_ in d.k])
         ax.set_title(f"Q[{d.row_labels[i]}, {d.col_labels[j]}]")
         ax.set_xlabel("real")
         ax.set_ylabel("imaginary")
@@ -58,11 +107,22 @@ def fit_curves(fit, terms=None):
     return fig
 
 
-def column_errors(fit):
-    """eps_t per column (the paper's Fig. 6)."""
-    plt = _plt()
+def column_errors(fit, *, ax=None):
+    """eps_t per column (the paper's Fig. 6).
+
+    Parameters
+    ----------
+    fit : FitResult
+    ax : matplotlib Axes, optional
+        Default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     d = fit.data
-    fig, ax = plt.subplots(figsize=(max(5.0, 0.5 * d.n_cols + 2), 3.5))
+    fig, axs = _figure(1, 1, (max(5.0, 0.5 * d.n_cols + 2), 3.5), None if ax is None else [ax])
+    ax = axs[0, 0]
     ax.bar(range(d.n_cols), fit.column_errors)
     ax.set_xticks(range(d.n_cols), d.col_labels, rotation=45, ha="right", fontsize=8)
     ax.set_ylabel("column error (Eq. 30)")
@@ -72,10 +132,23 @@ def column_errors(fit):
     return fig
 
 
-def vg_vf(pk, statespace=None):
-    """V-g and V-f curves of the p-k analysis, with the flutter points."""
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
+def vg_vf(pk, statespace=None, *, axes=None):
+    """V-g and V-f curves of the p-k analysis, with the flutter points (p-k: x, the
+    state-space model's: +).
+
+    Parameters
+    ----------
+    pk : FlutterResult
+    statespace : FlutterResult, optional
+    axes : two matplotlib Axes, optional
+        Damping and frequency (default a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = _figure(2, 1, (7, 7), axes, sharex=True)
+    a1, a2 = ax[0, 0], ax[1, 0]
     v = pk.velocities
     for j in range(pk.damping.shape[1]):
         g = np.where(np.isfinite(pk.damping[:, j]), pk.damping[:, j], np.nan)
@@ -86,13 +159,14 @@ def vg_vf(pk, statespace=None):
         a2.plot(f["speed"], f["frequency_hz"], "kx", ms=10, label="p-k flutter")
     if statespace is not None:
         for f in statespace.flutter:
+            a1.plot(f["speed"], 0.0, "r+", ms=12)
             a2.plot(f["speed"], f["frequency_hz"], "r+", ms=12, label="state-space flutter")
     a1.axhline(0.0, color="k", lw=0.5)
     a1.set_ylabel("damping g")
     lo = np.nanmin(pk.damping[np.isfinite(pk.damping)]) if np.isfinite(pk.damping).any() else -1
     a1.set_ylim(max(lo, -1.0), 0.3)
     a2.set_ylabel("frequency (Hz)")
-    a2.set_xlabel(f"speed ({pk.units or 'data units'})")
+    a2.set_xlabel(f"speed ({speed_unit(pk.units)})")
     handles, labels = a2.get_legend_handles_labels()
     if handles:
         uniq = dict(zip(labels, handles, strict=True))
@@ -103,10 +177,21 @@ def vg_vf(pk, statespace=None):
     return fig
 
 
-def root_locus(ss):
-    """State-space eigenvalues over the sweep (the paper's Fig. 9)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 5.5))
+def root_locus(ss, *, ax=None):
+    """State-space eigenvalues over the sweep (the paper's Fig. 9).
+
+    Parameters
+    ----------
+    ss : FlutterResult
+        From :func:`msopt.flutter.statespace_flutter`.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axs = _figure(1, 1, (7, 5.5), None if ax is None else [ax])
+    ax = axs[0, 0]
     r = ss.roots
     osc = np.abs(r.imag).max(axis=0) > 1e-6
     for j in np.flatnonzero(osc):
@@ -126,13 +211,22 @@ def root_locus(ss):
     return fig
 
 
-def compare_chart(comparison):
+def compare_chart(comparison, *, axes=None):
     """eps_t against the number of lag states, per method (the paper's Fig. 1), and with
-    a flutter check the state-space flutter speed error against p-k (Fig. 8)."""
-    plt = _plt()
+    a flutter check the state-space flutter speed error against p-k (Fig. 8).
+
+    Parameters
+    ----------
+    comparison : ComparisonResult
+    axes : matplotlib Axes, optional
+        One, or two with a flutter check (default a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     flutter = any(r.get("flutter_speed_pct") is not None for r in comparison.rows)
-    fig, axes = plt.subplots(1, 2 if flutter else 1, figsize=(12 if flutter else 7, 4.5),
-                             squeeze=False)
+    fig, axes = _figure(1, 2 if flutter else 1, (12 if flutter else 7, 4.5), axes)
     ax = axes[0, 0]
     methods = [mth for mth in ("roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve")
                if comparison.table(mth)]
@@ -163,9 +257,7 @@ def compare_chart(comparison):
 
 
 def save(fig, path: str | os.PathLike, *, dpi: int = 110) -> Path:
-    """Write a figure as PNG and close it."""
-    plt = _plt()
+    """Write a figure as PNG (any figure: one of pyplot's stays open)."""
     path = Path(path)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return path

@@ -45,6 +45,7 @@ SCHEMA = {
     "actuators": (list,),
     "control": {"gains": (list,)},
     "flutter": {"methods": (list,)},
+    "model": {"modal_outputs": (bool,), "force_inputs": (bool,)},
     "compare": {"lags": (list,), "target": NUM, "methods": (list,), "flutter": (bool,),
                 "flutter_target": NUM},
     "output": {"dir": (str,), "figures": (bool,), "report": (bool,)},
@@ -136,6 +137,7 @@ class BuildSpec:
     actuators: list = field(default_factory=list)
     control: dict = field(default_factory=dict)
     flutter: dict = field(default_factory=dict)
+    model: dict = field(default_factory=dict)
     compare: dict = field(default_factory=dict)
     output: dict = field(default_factory=dict)
     base_dir: Path = field(default_factory=Path.cwd)

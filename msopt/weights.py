@@ -65,10 +65,10 @@ def check_weights(data: AeroData, W) -> np.ndarray:
     bad = ~np.isfinite(W)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"weights have a non-finite value at index {idx}: {W[idx]!r}")
+        raise ValueError(f"weights have a non-finite value at index {idx}: {W[idx].item()!r}")
     if (W < 0).any():
         idx = tuple(int(i) for i in np.argwhere(W < 0)[0])
-        raise ValueError(f"weights must be non-negative; W{list(idx)} = {W[idx]!r}")
+        raise ValueError(f"weights must be non-negative; W{list(idx)} = {W[idx].item()!r}")
     col = W.max(axis=(0, 1))
     if (col == 0).any():
         j = int(np.argmax(col == 0))

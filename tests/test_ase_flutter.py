@@ -83,10 +83,11 @@ def test_pk_typical_section_nasa_tp(section):
     """NASA TP-2015-218765 App. C: 173.26 ft/s, k = 0.4355; divergence 353.55 ft/s."""
     r = pk_flutter(section.aero, section.structure, section.rho, V_TS)
     f = r.first()
-    assert f["speed"] == pytest.approx(173.26, rel=1e-3)
-    assert f["k"] == pytest.approx(0.4355, abs=5e-4)
-    assert f["frequency_rad_s"] == pytest.approx(75.46, rel=1e-3)
-    assert r.divergence[0]["speed"] == pytest.approx(353.55, rel=1e-3)
+    # to the reference's last digit (5 significant digits)
+    assert f["speed"] == pytest.approx(173.26, rel=5e-5)
+    assert f["k"] == pytest.approx(0.4355, abs=5e-5)
+    assert f["frequency_rad_s"] == pytest.approx(75.46, rel=1e-4)
+    assert r.divergence[0]["speed"] == pytest.approx(353.55, rel=2e-5)
 
 
 def test_pk_does_not_depend_on_mode_order(section):
@@ -126,7 +127,7 @@ def test_statespace_jones_exact_realization(section):
     fit = ts.jones_approximation(section.aero)
     assert fit.n_lag_states == 2
     f = statespace_flutter(fit, section.structure, rho=section.rho, velocities=V_TS).first()
-    assert f["speed"] == pytest.approx(172.86, rel=1e-3)
+    assert f["speed"] == pytest.approx(172.86, rel=5e-5)
 
 
 def test_statespace_six_lags_eigenvalues_at_170(section):
@@ -135,7 +136,9 @@ def test_statespace_six_lags_eigenvalues_at_170(section):
     ev = ase_model(fit, section.structure, FlightCondition(section.rho, 170.0)).eigenvalues()
     for ref in (-1.1504 + 75.8683j, -31.4233 + 63.4831j):
         got = ev[np.argmin(np.abs(ev - ref))]
-        assert abs(got - ref) <= 5e-3 * abs(ref), (got, ref)
+        # a 6-lag model of the exact forces: real parts to 5e-4, frequencies to 5e-5
+        assert abs(got.real - ref.real) <= 5e-4 * abs(ref.real), (got, ref)
+        assert abs(got.imag - ref.imag) <= 5e-5 * abs(ref.imag), (got, ref)
 
 
 def test_ha145b_pk_and_statespace():
@@ -144,9 +147,9 @@ def test_ha145b_pk_and_statespace():
     p = problems.load("ha145b")
     pk = pk_flutter(p.aero, p.structure, p.rho, V_HA)
     f = pk.first()
-    assert f["speed"] == pytest.approx(12709.0, rel=1e-2)
-    assert f["frequency_hz"] == pytest.approx(3.09, rel=1e-2)
-    assert pk.divergence[0]["speed"] == pytest.approx(19800.0, rel=1e-2)
+    assert f["speed"] == pytest.approx(12709.0, rel=1e-4)  # the independent p-k's 5 digits
+    assert f["frequency_hz"] == pytest.approx(3.09, abs=0.005)
+    assert pk.divergence[0]["speed"] == pytest.approx(19800.0, rel=2e-3)  # "near 19,800"
     fit = fit_nlp(p.aero, lags=6, constraints=p.constraints, free_roots=True)
     ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=V_HA).first()
     err = compare_flutter(ss, f)

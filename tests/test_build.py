@@ -4,6 +4,7 @@ import base64
 import html.parser
 import io
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -108,7 +109,13 @@ def test_report_images_all_decode(built):
         assert img.size[0] > 100 and img.size[1] > 100
 
 
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian chromium not installed")
+# CI (.ci/run) installs Chromium and sets MSOPT_REQUIRE_CHROMIUM=1: there a missing browser
+# fails the test; a local run without it skips
+NEED_BROWSER = os.environ.get("MSOPT_REQUIRE_CHROMIUM") == "1"
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None and not NEED_BROWSER,
+                    reason="Debian chromium not installed")
 def test_report_in_headless_chromium(built, tmp_path):
     """Render report.html in headless Chromium; a probe script added to a copy of the
     page counts, after load, the images that did not decode (naturalWidth == 0)."""
@@ -155,7 +162,7 @@ def write(tmp_path, text, name="p.toml"):
         ('[data]\nsource = "ha145b"\n[fit]\nlags = "four"\n',
          "'fit.lags' (line 4) must be an integer, got str 'four'"),
         ('[data]\nsource = "ha145b"\n\n[[sensors]]\nname = "a"\npsi = [1.0]\n',
-         "sensor 'a': psi has 1 entries, the model has 10 modes"),
+         "[[sensors]] 'a': psi has 1 entries, the table has n_s = 10 modes"),
     ],
 )
 def test_cli_bad_input(tmp_path, text, message):
@@ -166,11 +173,13 @@ def test_cli_bad_input(tmp_path, text, message):
 
 
 def test_failed_step_keeps_what_was_written(tmp_path):
-    """The model step fails (a sensor of the wrong size) after the fit was written."""
-    text = '[data]\nsource = "typical_section"\n[fit]\nlags = 2\n[[sensors]]\nname = "s"\n' \
-        'psi = [1.0, 2.0, 3.0]\n'
+    """The p-k step fails (the sweep starts above the flutter speed, 173 ft/s, which only
+    the analysis can tell) after the fit was written; inputs that can be checked are
+    checked before the fit (test_bad_inputs.py)."""
+    text = ('[data]\nsource = "typical_section"\n[fit]\nlags = 2\n[flight]\n'
+            'velocities = [180.0, 200.0, 220.0]\n')
     r = run("build", write(tmp_path, text), "--out", str(tmp_path / "out"), "--quiet")
-    assert r.returncode == 2 and "state-space model: sensor 's'" in r.stderr
+    assert r.returncode == 2 and "flutter (p-k on the table): the first speed" in r.stderr
     assert (tmp_path / "out" / "fit.npz").is_file()
     assert not (tmp_path / "out" / "summary.json").exists()
 

@@ -101,7 +101,7 @@ def test_physical_fit_runs_with_als():
     res = fit_als(p.aero, lags=4, constraints=p.constraints, max_iter=3000, rtol=1e-6,
                   weighting=PhysicalWeighting(p.structure, rho=p.rho, V=10000.0))
     assert res.weighting == "physical"
-    assert (res.weighted_magnitudes().max() - 1.0) < 1e-12
+    assert abs(res.weighted_magnitudes().max() - 1.0) < 1e-12
 
 
 def test_physical_beats_normalized_flutter_q_on_ha145b():

@@ -116,8 +116,9 @@ def test_goland_strip_theory_flutter():
     assert omega[0] == pytest.approx(49.0, rel=0.03) and omega[1] == pytest.approx(97.0, rel=0.03)
     p = problems.load("goland")
     f = pk_flutter(p.aero, p.structure, p.rho, p.velocities).first()
-    assert f["speed"] == pytest.approx(136.98, rel=1e-2)
-    assert f["frequency_rad_s"] == pytest.approx(70.03, rel=1e-2)
+    # the FE beam (24 elements) against the exact beam: 137.03 vs 136.98 m/s
+    assert f["speed"] == pytest.approx(136.98, rel=5e-4)
+    assert f["frequency_rad_s"] == pytest.approx(70.03, rel=1e-4)
     assert p.aero.k[0] <= f["k"] <= p.aero.k[-1]
 
 

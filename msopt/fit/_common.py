@@ -8,7 +8,7 @@ from ..aero import AeroData
 from ..constraints import Constraints, ConstraintTable
 from ..weights import make_weights
 
-__all__ = ["check_roots", "default_roots", "prepare", "single_threaded"]
+__all__ = ["check_roots", "default_roots", "prepare", "single_threaded", "check_size"]
 
 
 def single_threaded(func):
@@ -53,7 +53,7 @@ def check_roots(roots) -> np.ndarray:
     if (gaps <= tol).any():
         i = int(np.argmax(gaps <= tol))
         raise ValueError(
-            f"roots must be distinct; {s[i]!r} and {s[i + 1]!r} coincide in "
+            f"roots must be distinct; {float(s[i])!r} and {float(s[i + 1])!r} coincide in "
             f"roots = {r.tolist()}"
         )
     return s
@@ -106,3 +106,40 @@ def prepare(data: AeroData, constraints, weighting) -> tuple[ConstraintTable, np
         )
     W, name = make_weights(data, weighting)
     return table, W, name
+
+
+def check_size(data: AeroData, table: ConstraintTable, W: np.ndarray, m: int,
+               form: str = "minimum-state") -> None:
+    """Refuse a fit with more free unknowns than weighted data equations.
+
+    Minimum-state: ``m (n_rows + n_cols) - m`` lag unknowns (one scale per root is a
+    gauge) plus the ``3 n_rows n_cols`` coefficients, less the equality constraints;
+    Roger: per term ``m + 3`` unknowns less its constraints, against its own equations.
+
+    Raises
+    ------
+    ValueError
+        Naming the numbers and the remedy.
+    """
+    n_data = 2 * int(np.count_nonzero(W))
+    n_con = table.count()
+    if form == "roger":
+        per = 2 * np.count_nonzero(W, axis=0)  # (n_rows, n_cols) equations per term
+        cons = (table.k0.astype(int) + (table.kf_index >= 0) + (table.kg_index >= 0)
+                + table.a2_zero + table.slope_set)
+        free = m + 3 - cons
+        if (free > per).any():
+            i, j = np.argwhere(free > per)[0]
+            raise ValueError(
+                f"Roger's form with {m} roots has {int(free[i, j])} free unknowns on term "
+                f"({i}, {j}) but only {int(per[i, j])} weighted equations ({data.n_k} k "
+                f"values): use fewer roots or more tabulated k")
+        return
+    n_unknown = m * (data.n_rows + data.n_cols) - m + 3 * data.n_rows * data.n_cols - n_con
+    if n_unknown > n_data:
+        raise ValueError(
+            f"too many roots ({m}) for the table: {n_unknown} free unknowns "
+            f"(lags {m} x ({data.n_rows} rows + {data.n_cols} columns) - {m} gauges + "
+            f"{3 * data.n_rows * data.n_cols} coefficients - {n_con} constraints) against "
+            f"{n_data} weighted data equations ({data.n_k} k values); use fewer roots or "
+            f"more tabulated k")

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from ..aero import AeroData
-from ._common import pick_roots, prepare, single_threaded
+from ._common import check_size, pick_roots, prepare, single_threaded
 from ._terms import TermSystem, build_term_system
 from .result import FitResult, finish_result
 
@@ -207,6 +207,7 @@ def fit_als(
     given = None if roots is None else np.atleast_1d(np.asarray(roots, dtype=float))
     R = pick_roots(data, roots, lags)
     m = R.size
+    check_size(data, table, W, m)
     if int(max_iter) < 1:
         raise ValueError(f"max_iter must be >= 1, got {max_iter}")
     if not rtol >= 0:

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._interrupt import ipopt_interruptible
 from ..aero import AeroData
 from ..constraints import ConstraintTable
 from ._common import check_roots, default_roots, prepare, single_threaded
@@ -494,6 +495,10 @@ class _Builder:
 
                 self._hess_cb = StructuredHessian(self, scale)  # kept alive with the solver
                 opts["hess_lag"] = self._hess_cb
+            from .._interrupt import StopCallback
+
+            self._stop_cb = StopCallback(self.n_x, int(self.g.shape[0]), 0)  # Ctrl-C
+            opts["iteration_callback"] = self._stop_cb
             self._solver = ca.nlpsol("msopt_fit", "ipopt", nlp, opts)
             self._scale = scale
         return self._solver
@@ -779,8 +784,9 @@ def fit_nlp(
         ws_feasible = ws_viol <= feas_tol
         scale = max(ws.eps_total**2, scale_floor)
         solver = builder.solver(scale)
-        sol = solver(x0=x0, p=np.zeros(0), lbx=builder.lbx, ubx=builder.ubx,
-                     lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
+        with ipopt_interruptible():  # Ctrl-C ends the solve and raises KeyboardInterrupt
+            sol = solver(x0=x0, p=np.zeros(0), lbx=builder.lbx, ubx=builder.ubx,
+                         lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()
         viol, extra_v = builder.violations(x)

@@ -201,7 +201,8 @@ class FitResult(OptimizeResult):
         }
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the result (and the table it was fitted to) to an ``.npz`` file."""
+        """Write the result (and the table it was fitted to) to an ``.npz`` file at exactly
+        ``path`` (no suffix is added); returns the path."""
         from ..io import aero_to_arrays
 
         path = Path(path)
@@ -219,7 +220,8 @@ class FitResult(OptimizeResult):
             arrays["data_" + key] = val
         if "lag_coefficients" in self:
             arrays["lag_coefficients"] = self.lag_coefficients
-        np.savez_compressed(path, **arrays)
+        with open(path, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
+            np.savez_compressed(fh, **arrays)
         return path
 
     @classmethod

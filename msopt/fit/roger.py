@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from ..aero import AeroData
-from ._common import pick_roots, prepare, single_threaded
+from ._common import check_size, pick_roots, prepare, single_threaded
 from ._terms import build_term_system
 from .result import FitResult, finish_result
 
@@ -62,6 +62,7 @@ def fit_roger(
     table, W, wname = prepare(data, constraints, weighting)
     R = pick_roots(data, roots, lags)
     m = R.size
+    check_size(data, table, W, m, form="roger")
     sys = build_term_system(data, table, W, R)
     n_r, n_c, L, _ = sys.Psi.shape
     pinv = np.linalg.pinv(sys.Psi.reshape(n_r * n_c, L, m), rcond=1e-12)
