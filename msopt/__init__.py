@@ -1,15 +1,24 @@
-"""msopt: minimum-state rational approximation of unsteady aerodynamics (Karpel 1990)."""
+"""msopt: minimum-state rational approximation of unsteady aerodynamics (Karpel 1990).
 
+The main entry points: :func:`load_problem`, the fits :func:`fit_als`, :func:`fit_nlp`
+and :func:`fit_roger`, the state-space model :func:`ase_model` and :func:`closed_loop`,
+flutter by :func:`pk_flutter` and :func:`statespace_flutter`, and :func:`build` (the
+``msopt build`` job).
+"""
+
+from ._version import __version__
 from .aero import AeroData, Problem, Structure
+from .ase import ase_model, closed_loop
+from .build import build
 from .constraints import INHERIT, Constraints, ConstraintTable, TermSpec
-from .fit import FitResult, fit_als, fit_roger
+from .fit import FitResult, fit_als, fit_nlp, fit_roger
+from .flutter import pk_flutter, statespace_flutter
 from .io import load_problem, read_npz, read_op4, write_npz
 from .weights import normalized_weights, uniform_weights, weighted_magnitudes
 
-__version__ = "0.1.0"
-
 __all__ = [
     "AeroData", "Problem", "Structure", "Constraints", "ConstraintTable", "TermSpec", "INHERIT",
-    "FitResult", "fit_als", "fit_roger", "load_problem", "read_npz", "read_op4", "write_npz",
+    "FitResult", "fit_als", "fit_nlp", "fit_roger", "ase_model", "closed_loop", "pk_flutter",
+    "statespace_flutter", "build", "load_problem", "read_npz", "read_op4", "write_npz",
     "normalized_weights", "uniform_weights", "weighted_magnitudes", "__version__",
 ]

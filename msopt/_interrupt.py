@@ -3,7 +3,7 @@
 CasADi catches the interrupt while Ipopt runs and ends the solve as if it had failed;
 the fit would then go on with its next start and report a result. Around a solve,
 :func:`ipopt_interruptible` replaces the SIGINT handler by one that only records the
-request; the NLP's iteration callback (:class:`StopCallback`) then ends Ipopt at its
+request; the NLP's iteration callback (:func:`stop_callback`) then ends Ipopt at its
 next iteration ("User_Requested_Stop") and the fit raises ``KeyboardInterrupt``, which
 the command line turns into exit status 130. Outside a solve the usual handler is in
 force, so Python code stops at once.
@@ -15,10 +15,9 @@ import signal
 import threading
 from contextlib import contextmanager
 
-import casadi as ca
 import numpy as np
 
-__all__ = ["ipopt_interruptible", "StopCallback", "requested"]
+__all__ = ["ipopt_interruptible", "stop_callback", "requested"]
 
 _state = {"requested": False}
 
@@ -51,42 +50,45 @@ def ipopt_interruptible():
         raise KeyboardInterrupt("interrupted during the NLP solve")
 
 
-class StopCallback(ca.Callback):
-    """Ipopt iteration callback that stops the solve once SIGINT was recorded (it reads
-    nothing of the iterate: the buffers are not copied)."""
+def stop_callback(n_x: int, n_g: int, n_p: int = 0):
+    """An Ipopt iteration callback that stops the solve once SIGINT was recorded (it
+    reads nothing of the iterate: the buffers are not copied)."""
+    import casadi as ca
 
-    def __init__(self, n_x: int, n_g: int, n_p: int):
-        ca.Callback.__init__(self)
-        self.n_x, self.n_g, self.n_p = n_x, n_g, n_p
-        self.construct("msopt_stop", {})
+    class StopCallback(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.construct("msopt_stop", {})
 
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
 
-    def get_n_out(self):
-        return 1
+        def get_n_out(self):
+            return 1
 
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
 
-    def get_name_out(self, i):
-        return "ret"
+        def get_name_out(self, i):
+            return "ret"
 
-    def get_sparsity_in(self, i):
-        name = ca.nlpsol_out(i)
-        if name == "f":
-            return ca.Sparsity.scalar()
-        if name in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.n_x)
-        if name in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.n_g)
-        if name in ("p", "lam_p"):
-            return ca.Sparsity.dense(self.n_p)
-        return ca.Sparsity(0, 0)
+        def get_sparsity_in(self, i):
+            name = ca.nlpsol_out(i)
+            if name == "f":
+                return ca.Sparsity.scalar()
+            if name in ("x", "lam_x"):
+                return ca.Sparsity.dense(n_x)
+            if name in ("g", "lam_g"):
+                return ca.Sparsity.dense(n_g)
+            if name in ("p", "lam_p"):
+                return ca.Sparsity.dense(n_p)
+            return ca.Sparsity(0, 0)
 
-    def has_eval_buffer(self):
-        return True
+        def has_eval_buffer(self):
+            return True
 
-    def eval_buffer(self, arg, res):
-        np.frombuffer(res[0], dtype=np.float64)[0] = 1.0 if _state["requested"] else 0.0
-        return 0
+        def eval_buffer(self, arg, res):
+            np.frombuffer(res[0], dtype=np.float64)[0] = 1.0 if _state["requested"] else 0.0
+            return 0
+
+    return StopCallback()

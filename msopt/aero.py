@@ -115,7 +115,8 @@ class AeroData:
         if (dk < 0).any():
             i = int(np.argmax(dk < 0))
             raise ValueError(
-                f"k must be sorted increasing; k[{i}] = {float(k[i])!r} > k[{i + 1}] = {float(k[i + 1])!r}"
+                f"k must be sorted increasing; k[{i}] = {float(k[i])!r} > "
+                f"k[{i + 1}] = {float(k[i + 1])!r}"
             )
         Q = np.asarray(self.Q)
         if not np.issubdtype(Q.dtype, np.number):

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .ase import Actuator, FlightCondition, Sensor, ase_model, closed_loop, direct_response
 from .constraints import Constraints, TermSpec
 from .fit import (

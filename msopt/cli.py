@@ -43,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    from ._version import __version__
+
+    p.add_argument("--version", action="version", version=f"msopt {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     sub.add_parser("problems", help="list the bundled problems")

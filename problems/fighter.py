@@ -2,7 +2,7 @@
 
 Sources
 -------
-* Layout after Karpel (1990), "Fighter Aircraft" (REFERENCES.md): 12 symmetric modes
+* Layout after Karpel (1990), "Fighter Aircraft" (docs/references.md): 12 symmetric modes
   (2 rigid-body, 10 elastic), wing-tip missiles, doublet lattice at Mach 0.6, tabulated
   at k = 0, 0.1, 0.3, 0.6, 1.0, 1.3, 1.6, 2.0, 2.3, 2.5. The structure is this
   project's own (the paper's is not public).

@@ -2,7 +2,7 @@
 
 Sources
 -------
-* Goland wing data (REFERENCES.md): semispan 6.096 m, chord 1.8288 m (b = 0.9144 m),
+* Goland wing data (docs/references.md): semispan 6.096 m, chord 1.8288 m (b = 0.9144 m),
   EI = 9.773e6 N m^2, GJ = 9.876e5 N m^2, mass 35.717 kg/m, I_alpha = 8.642 kg m
   about the elastic axis, elastic axis at 33 % chord, centre of gravity at 43 %
   chord, rho = 1.225 kg/m^3. Reference flutter (exact beam, exact Theodorsen strip
@@ -48,7 +48,7 @@ PARAMS = {
     "I_alpha": 8.642, "ea": 0.33, "cg": 0.43, "rho": 1.225,
     "n_el": 24, "n_modes": 6, "flap_start": 0.75, "flap_hinge": 0.8,
 }
-"""Goland wing (REFERENCES.md) and the discretisation of this model."""
+"""Goland wing (docs/references.md) and the discretisation of this model."""
 
 K_DEFAULT = np.array([0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.5])
 
@@ -201,7 +201,7 @@ def load(k=K_DEFAULT, *, params: dict = PARAMS) -> Problem:
         aero=aero, structure=structure, rho=params["rho"],
         velocities=np.linspace(60.0, 200.0, 57), name="goland",
         description=("Goland wing: beam modes, exact-Theodorsen strip theory, outboard flap "
-                     "(REFERENCES.md: flutter 136.98 m/s, 70.03 rad/s)"),
+                     "(docs/references.md: flutter 136.98 m/s, 70.03 rad/s)"),
         constraints=Constraints(),
     )
 

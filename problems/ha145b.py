@@ -7,7 +7,7 @@ Sources
 * Reduced frequencies 1e-6, 0.001, 0.05, 0.1, 0.2, 0.5, 1.0 on the semichord
   b = REFC / 2 = 65.616 in; reference density 1.1468e-7 lbf s^2/in^4.
 * Reference flutter point (p-k): about 12,700 in/s at about 3.1 Hz
-  (REFERENCES.md: an independent p-k on this file gives 12,709 in/s, 3.09 Hz).
+  (docs/references.md: an independent p-k on this file gives 12,709 in/s, 3.09 Hz).
 
 Assumptions
 -----------

@@ -2,7 +2,7 @@
 
 Sources
 -------
-* Layout after Karpel (1990), "AFW wind-tunnel model" (REFERENCES.md): antisymmetric
+* Layout after Karpel (1990), "AFW wind-tunnel model" (docs/references.md): antisymmetric
   case, 1 rigid roll mode + 10 elastic modes, 4 control surfaces (leading and trailing
   edge, inboard and outboard), doublet lattice at Mach 0.9, the paper's 12 k values,
   a roll-rate gyro driving four third-order actuators with gains 0, 0.1, 0.1, 0 (the

@@ -113,7 +113,7 @@ def test_als_never_increases_eps(name, m):
 
 def test_theodorsen_with_jones_roots_beats_jones():
     """1 x 1 fit of C(k) on k in 0..2 with R. T. Jones's roots: max error no worse than
-    Jones's C ~ 1 - 0.165 s/(s+0.0455) - 0.335 s/(s+0.3) (REFERENCES.md: 0.0145)."""
+    Jones's C ~ 1 - 0.165 s/(s+0.0455) - 0.335 s/(s+0.3) (docs/references.md: 0.0145)."""
     k = np.r_[0.0, np.geomspace(0.01, 2.0, 30)]
     d = AeroData(k, theodorsen(k)[:, None, None], b=1.0)
     res = fit_als(d, roots=[-0.0455, -0.3], constraints=Constraints(a2_zero=True),

@@ -1,5 +1,5 @@
 """State-space ASE model (Eq. 7-17) and flutter (p-k and state space); references in
-REFERENCES.md."""
+docs/references.md."""
 
 import numpy as np
 import pytest

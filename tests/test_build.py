@@ -20,7 +20,7 @@ from msopt.build import build
 from msopt.problemfile import ProblemFileError, parse_spec
 
 PROBLEM_DIR = Path(problems.__file__).parent
-# references: REFERENCES.md (NASA TP-2015-218765 App. C; HA145B independent p-k)
+# references: docs/references.md (NASA TP-2015-218765 App. C; HA145B independent p-k)
 REF = {
     "typical_section": {"pk": 173.26, "pk_tol": 1e-3, "ss_tol_pct": 0.1},
     "typical_section_flap": {"pk": 173.26, "pk_tol": 1e-3, "ss_tol_pct": 0.1},

@@ -313,7 +313,7 @@ def test_roll_wing_divergence_is_the_roll_clamped_one():
 
 def test_ha145b_state_space_divergence():
     """The model's real root crossing zero against p-k's static divergence (19,767 in/s,
-    REFERENCES.md: reported near 19,800 in/s)."""
+    docs/references.md: reported near 19,800 in/s)."""
     p = problems.load("ha145b")
     V = np.linspace(6000.0, 20000.0, 57)
     pk = pk_flutter(p.aero, p.structure, p.rho, V)

@@ -107,7 +107,7 @@ def test_ha145b_problem():
 
 
 def test_goland_strip_theory_flutter():
-    """REFERENCES.md: exact beam + exact Theodorsen strip theory, 136.98 m/s, 70.03 rad/s
+    """docs/references.md: exact beam + exact Theodorsen strip theory, 136.98 m/s, 70.03 rad/s
     (within 1 %); the FE beam's first frequencies near the published 49.5 and 97 rad/s."""
     from msopt.flutter import pk_flutter
     from problems import goland

@@ -495,9 +495,9 @@ class _Builder:
 
                 self._hess_cb = StructuredHessian(self, scale)  # kept alive with the solver
                 opts["hess_lag"] = self._hess_cb
-            from .._interrupt import StopCallback
+            from .._interrupt import stop_callback
 
-            self._stop_cb = StopCallback(self.n_x, int(self.g.shape[0]), 0)  # Ctrl-C
+            self._stop_cb = stop_callback(self.n_x, int(self.g.shape[0]))  # Ctrl-C
             opts["iteration_callback"] = self._stop_cb
             self._solver = ca.nlpsol("msopt_fit", "ipopt", nlp, opts)
             self._scale = scale
