@@ -1,5 +1,9 @@
 """Joint CasADi/Ipopt fit (design section 7)."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import exact_model, table_of
@@ -112,6 +116,26 @@ def test_multistart_is_deterministic_and_reports_every_start():
     for s in a.starts:
         assert {"initial_roots", "warm_start_eps", "eps_total", "roots", "status",
                 "iterations", "time_s"} <= set(s)
+
+
+def test_capped_physical_weighted_run_is_reproducible():
+    """A physically weighted free-root fit stopped at its iteration cap gives the same
+    numbers, to the last bit, in a fresh process (no time limit decides where it stops)."""
+    code = ("import warnings; warnings.simplefilter('ignore'); import msopt, problems\n"
+            "from msopt.fit import NLPSettings\n"
+            "from msopt.weights import PhysicalWeighting\n"
+            "h = problems.load('ha145b')\n"
+            "pw = PhysicalWeighting(h.structure, rho=h.rho, V=9000.0)\n"
+            "r = msopt.fit_nlp(h.aero, lags=4, constraints=h.constraints, weighting=pw,\n"
+            "                  free_roots=True, settings=NLPSettings(max_iter=80))\n"
+            "print(r.solver_status, r.nit, r.eps_total.hex(), r.D.tobytes().hex())\n")
+    root = Path(__file__).resolve().parents[1]
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           cwd=root, timeout=300) for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr
+    assert runs[0].stdout.split()[:2] == ["Maximum_Iterations_Exceeded", "80"]
+    assert runs[0].stdout == runs[1].stdout
 
 
 def test_never_worse_than_warm_start():
