@@ -155,7 +155,8 @@ def _weighting(spec: BuildSpec, problem, rho, checked):
                                  min_gain=w.get("min_gain"))
     pw = PhysicalWeighting(problem.structure, rho=rho, V=w["velocity"], sensors=sens,
                            control_law=law, gust_points=w.get("gust_points"),
-                           scale_length=w.get("scale_length"))
+                           scale_length=w.get("scale_length"),
+                           **({"floor": w["floor"]} if "floor" in w else {}))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         physical_weights(d, pw)  # fail here, in the "weights" step, on bad inputs
@@ -462,6 +463,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
     summary = {
         "title": spec.title,
         "weighting": spec.weighting.get("method", "normalized"),
+        **({"weighting_floor": weighting.floor} if hasattr(weighting, "floor") else {}),
         "source": str(spec.data["source"]),
         "units": aero.units,
         "table": {"n_k": aero.n_k, "n_rows": aero.n_rows, "n_cols": aero.n_cols,

@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
                              "and density)")
     common.add_argument("--weight-velocity", type=float,
                         help="physical weighting: nominal (stable) speed of the weights")
+    common.add_argument("--weight-floor", type=float,
+                        help="physical weighting: smallest peak weighted magnitude of a term "
+                             "(default 0.001; 0 = the weights as published)")
     common.add_argument("--kf", type=float, help="real-part match point (tabulated k)")
     common.add_argument("--kg", type=float, help="imaginary-part match point (tabulated k)")
     common.add_argument("--no-kf", action="store_true", help="no real-part match at k_f")
@@ -204,8 +207,10 @@ def _constraints(args, problem):
 
 def _weighting(args, problem):
     if args.weighting != "physical":
-        if args.weight_velocity is not None:
-            raise ValueError("--weight-velocity applies to --weighting physical only")
+        for opt, v in (("--weight-velocity", args.weight_velocity),
+                       ("--weight-floor", args.weight_floor)):
+            if v is not None:
+                raise ValueError(f"{opt} applies to --weighting physical only")
         return args.weighting
     from .weights import PhysicalWeighting
 
@@ -218,7 +223,9 @@ def _weighting(args, problem):
         raise ValueError("physical weighting of control or gust columns needs sensors, a "
                          "control law and gust response points: use msopt.weights."
                          "PhysicalWeighting from Python (or the [weighting] of msopt build)")
-    return PhysicalWeighting(problem.structure, rho=problem.rho, V=args.weight_velocity)
+    floor = {} if args.weight_floor is None else {"floor": args.weight_floor}
+    return PhysicalWeighting(problem.structure, rho=problem.rho, V=args.weight_velocity,
+                             **floor)
 
 
 def _cmd_problems(args) -> int:

@@ -35,7 +35,7 @@ SCHEMA = {
         "k0_tol": NUM, "rigid_body": (bool,), "columns": (list,), "terms": (list,),
     },
     "weighting": {"method": (str,), "velocity": NUM, "gust_points": (list,),
-                  "min_gain": NUM, "scale_length": NUM},
+                  "min_gain": NUM, "scale_length": NUM, "floor": NUM},
     "fit": {
         "method": (str,), "lags": (int,), "roots": (list,), "free_roots": (bool,),
         "starts": (int,), "seed": (int,), "als_max_iter": (int,), "root_bounds": (list,),

@@ -54,7 +54,9 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
     parts.append("<h2>Fit</h2>")
     ok = "" if fit["success"] else ' class="bad"'
     parts.append(_table(
-        [["method", fit["method"]], ["weighting", fit["weighting"]],
+        [["method", fit["method"]],
+         ["weighting", fit["weighting"] + (f" (floor {s['weighting_floor']:g})"
+                                           if "weighting_floor" in s else "")],
          ["lag states", fit["n_lag_states"]], ["eps_t (Eq. 30)", fit["eps_total"]],
          ["ALS warm start eps_t", fit.get("als_eps_total")],
          ["solver status", fit.get("solver_status")],

@@ -152,6 +152,10 @@ def default_gust_scale_length(units: str) -> float:
     return 2500.0 * _UNIT_LENGTH_PER_FT[key]
 
 
+FLOOR = 1e-3
+"""Default :attr:`PhysicalWeighting.floor` (smallest peak weighted magnitude of a term)."""
+
+
 class PhysicalWeighting:
     """Physical weighting of Karpel (1990), Eq. 33-49, at a nominal stable condition.
 
@@ -174,6 +178,17 @@ class PhysicalWeighting:
         Dryden scale length L in the data's length unit (default 2500 ft converted).
     intensity : float
         Gust intensity (cancels in the normalisation).
+    floor : float
+        Smallest peak weighted magnitude of a term, ``0 <= floor < 1`` (default 1e-3):
+        after Eq. 36-49, every term whose row and column carry weight gets at least
+        ``floor / max_l |Q_ij(ik_l)|``, so ``max_l Wbar |Q|`` of each term is at least
+        ``floor``. Physical weights span many decades (eight on the roll wing);
+        terms they make negligible leave their coefficients A0-A2 undetermined by the
+        data, which then drift to 1e4 and stall the joint NLP. The floor keeps those
+        terms as a faint normalization weighting (Eq. 31), below the 0.1 level the
+        paper counts as important (Fig. 4), so each group's largest weighted term
+        stays 1 and a rescaled mode still gives the same weighted terms.
+        ``floor=0`` is the paper's weighting as published.
 
     Notes
     -----
@@ -193,10 +208,14 @@ class PhysicalWeighting:
     """
 
     def __init__(self, structure, *, rho: float, V: float, sensors=None, control_law=None,
-                 gust_points=None, scale_length: float | None = None, intensity: float = 1.0):
+                 gust_points=None, scale_length: float | None = None, intensity: float = 1.0,
+                 floor: float = FLOOR):
         for name, v in (("rho", rho), ("V", V)):
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"physical weighting: {name} must be positive, got {v!r}")
+        if not (np.isfinite(floor) and 0 <= floor < 1):
+            raise ValueError(f"physical weighting: floor must be in [0, 1), got {floor!r}")
+        self.floor = float(floor)
         self.structure = structure
         self.rho, self.V = float(rho), float(V)
         self.sensors = None if sensors is None else np.atleast_2d(np.asarray(sensors, float))
@@ -323,4 +342,10 @@ def physical_weights(data: AeroData, pw: PhysicalWeighting) -> np.ndarray:
                 W[ell, h_, g_] = (q / V) * np.sqrt(phi) / aT[:, None]  # Eq. 48
         top = (absQ[:, h_, :] * W[:, h_, :]).max()  # Eq. 49: one normaliser
         W[:, h_, :] /= top
+    if pw.floor > 0:  # see PhysicalWeighting.floor
+        peak = absQ.max(axis=0)
+        live = ((W.max(axis=(0, 1)) > 0)[None, :] & (W.max(axis=(0, 2)) > 0)[:, None]
+                & (peak > 0))  # a weightless row or column stays an error (Eq. 26)
+        lo = np.where(live, pw.floor / np.where(peak > 0, peak, 1.0), 0.0)
+        W = np.maximum(W, lo[None, :, :])
     return W

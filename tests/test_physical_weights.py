@@ -130,8 +130,8 @@ def test_physical_beats_normalized_flutter_q_on_ha145b():
 def test_physical_beats_normalized_flutter_q_on_roll_wing():
     """The acceptance case of the paper's Fig. 8 on the roll wing: ALS with roots
     -geomspace(0.1, 2.4, m), k = 0 and k_f = k_g = 2.0; physical weights at V = 5400 in/s
-    with the gyro loop (gains 0, 0.1, 0.1, 0 -> zeros as 0.001). Measured: m = 6 N +2.37 %
-    vs P -1.06 %; m = 8 N +9.20 % vs P +0.05 % (examples/paper_studies.py has m = 2..10)."""
+    with the gyro loop (gains 0, 0.1, 0.1, 0 -> zeros as 0.001). Measured: m = 6 N -0.97 %
+    vs P -0.28 %; m = 8 N +0.47 % vs P +0.33 % (examples/paper_studies.py has m = 2..10)."""
     from msopt import Constraints
     from msopt.flutter import compare_flutter, pk_flutter, statespace_flutter
     from problems import roll_wing
@@ -154,3 +154,47 @@ def test_physical_beats_normalized_flutter_q_on_roll_wing():
             ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=v).first()
             err[name] = abs(compare_flutter(ss, base)["dynamic_pressure_pct"])
         assert err["P"] < err["N"], (m, err)
+
+
+def _roll_weighting(p, **kw):
+    from problems import roll_wing
+
+    law = static_control_law(roll_wing.GAINS, actuators=[Actuator.from_poles(200, 150, 0.7)] * 4,
+                             sensor_kinds=["velocity"], min_gain=1e-3)
+    return PhysicalWeighting(p.structure, rho=p.rho, V=5400.0, sensors=[roll_wing.gyro_shape()],
+                             control_law=law, **kw)
+
+
+def test_weight_floor_keeps_every_term_and_changes_nothing_above_it():
+    """The floor: every term's peak weighted magnitude is at least ``floor``; terms above
+    it, and each group's maximum of 1, are exactly the published weights (floor = 0)."""
+    p = problems.load("roll_wing")
+    absQ = np.abs(p.aero.Q)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # C(0) singular: free roll
+        W0 = physical_weights(p.aero, _roll_weighting(p, floor=0.0))
+        W = physical_weights(p.aero, _roll_weighting(p))
+    peak0, peak = (W0 * absQ).max(axis=0), (W * absQ).max(axis=0)
+    assert peak0[peak0 > 0].min() < 1e-6          # the published weights span > 6 decades
+    assert peak[absQ.max(axis=0) > 0].min() >= 1e-3 * (1 - 1e-12)
+    np.testing.assert_array_equal(W[W0 * absQ >= 1e-3 * absQ.max(axis=0)],
+                                  W0[W0 * absQ >= 1e-3 * absQ.max(axis=0)])
+    assert (W * absQ).max() == pytest.approx(1.0, abs=1e-14)
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="floor must be in"):
+            _roll_weighting(p, floor=bad)
+
+
+def test_physical_weighted_free_root_nlp_converges_on_roll_wing():
+    """With the default floor the roll wing's physically weighted free-root NLP (m = 6,
+    the problem's constraints) converges (with floor = 0 it stops at the 3000-iteration
+    cap with the objective still falling)."""
+    from msopt.fit import fit_nlp
+
+    p = problems.load("roll_wing")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = fit_nlp(p.aero, lags=6, constraints=p.constraints, weighting=_roll_weighting(p),
+                      free_roots=True)
+    assert res.solver_status == "Solve_Succeeded" and res.success
+    assert res.nit < 1500

@@ -33,7 +33,7 @@ def _check_custom(ns):
 
 def _check_physical(ns):  # each group's largest weighted term is 1 (Eq. 35-36)
     assert ns["phys"].weighted_magnitudes().max() == pytest.approx(1.0, abs=1e-12)
-    assert ns["phys"].eps_total == pytest.approx(0.00155, abs=5e-6)
+    assert ns["phys"].eps_total == pytest.approx(0.00181, abs=5e-6)
 
 
 def _check_free_free(ns):  # fighter (recorded; rigid branches checked in test_free_free)
