@@ -103,6 +103,27 @@ def test_fit_result_save_load_evaluate(tmp_path):
     assert back.summary() == res.summary()
 
 
+def test_nlp_fit_keeps_its_solver_records_through_save_and_load(tmp_path):
+    """Every field of a free-root multi-start NLP fit survives save/load: the solver
+    status, Ipopt statistics, start records, warm-start error, extra-constraint
+    residuals, root bounds and root activity."""
+    import json
+
+    from msopt.fit import A2Bound, fit_nlp, fit_roger
+
+    p = problems.load("typical_section")
+    res = fit_nlp(p.aero, lags=2, free_roots=True, starts=2, seed=3, extra=[A2Bound(50.0)])
+    back = FitResult.load(res.save(tmp_path / "nlp.npz"))
+    for key in ("solver_status", "ipopt", "starts", "warm_start_eps", "extra_violations",
+                "free_roots", "best_start", "root_activity", "root_bounds"):
+        assert key in res
+        assert json.dumps(back[key]) == json.dumps(res[key]), key
+    assert back.root_bounds == res.root_bounds and isinstance(back.root_bounds, tuple)
+    assert len(back.starts) == 2 and back.summary() == res.summary()
+    rog = fit_roger(p.aero, roots=[-0.2, -0.8])
+    assert FitResult.load(rog.save(tmp_path / "rog.npz")).realization == rog.realization
+
+
 def test_fit_file_errors(tmp_path):
     np.savez(tmp_path / "x.npz", a=1)
     with pytest.raises(ValueError, match=r"is not a msopt fit file: missing key"):

@@ -247,8 +247,25 @@ def test_bad_nlp_input(section, kwargs, match):
 def test_custom_callable_errors(section):
     with pytest.raises(ValueError, match=r"custom constraint 'boom' failed"):
         fit_nlp(section, lags=2, extra=[Custom(lambda ap: 1 / 0, name="boom")])
-    with pytest.raises(ValueError, match=r"lower bound above upper bound"):
-        fit_nlp(section, lags=2, extra=[Custom(lambda ap: ap.A0[0, 0], lower=1, upper=0)])
+    with pytest.raises(ValueError, match=r"Custom 'custom': lower > upper \(1 > 0\)"):
+        Custom(lambda ap: ap.A0[0, 0], lower=1, upper=0)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: MatchAt(k=0.3, part="rael"), "part must be 'real', 'imag' or 'both', got 'rael'"),
+    (lambda: MatchAt(k=-1.0), "k must be a finite k >= 0, got -1.0"),
+    (lambda: MatchAt(k=0.3, terms=[(0, 0)], columns=[1]), "not terms and columns"),
+    (lambda: A2Bound(-5), r"bound must be >= 0 \(\|A2_ij\| <= bound\), got -5"),
+    (lambda: A2Bound(float("nan")), "bound must be >= 0"),
+    (lambda: RootBounds(-0.1, -2.0), "lower < upper < 0 .* lower = -0.1, upper = -2.0"),
+    (lambda: RootBounds(-1.0, 0.5), "lower < upper < 0"),
+    (lambda: SlopeAtZero(columns=[-1]), r"columns must be non-negative integers, got \[-1\]"),
+    (lambda: SlopeAtZero(terms=[(0, 1, 2)]), "a \\(row, column\\) pair"),
+    (lambda: Custom("A0", name="c"), "func must be callable"),
+])
+def test_constraints_are_checked_when_made(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
 
 
 def test_warm_start_and_callback():

@@ -121,6 +121,24 @@ def term_mask(data: AeroData, terms=None, columns=None, rows=None) -> np.ndarray
     return mask
 
 
+def _check_selection(owner: str, terms, columns, rows) -> None:
+    """Selectors checked when a constraint is made (their range is checked against the
+    table when the NLP is built)."""
+    given = [n for n, x in (("terms", terms), ("columns", columns), ("rows", rows))
+             if x is not None]
+    if len(given) > 1:
+        raise ValueError(f"{owner}: select terms with one of terms, columns or rows, not "
+                         f"{' and '.join(given)}")
+    for n, sel in (("columns", columns), ("rows", rows)):
+        if sel is not None and any(int(i) != i or i < 0 for i in sel):
+            raise ValueError(f"{owner}: {n} must be non-negative integers, got {list(sel)}")
+    if terms is not None:
+        for t in terms:
+            if len(t) != 2 or any(int(i) != i or i < 0 for i in t):
+                raise ValueError(f"{owner}: each of terms must be a (row, column) pair of "
+                                 f"non-negative integers, got {t!r}")
+
+
 @dataclass(frozen=True)
 class MatchAt:
     """Exact match of ``Q~_ij(ik)`` at one reduced frequency (equality).
@@ -143,6 +161,15 @@ class MatchAt:
     rows: Sequence | None = None
     part: str = "both"
     value: object = None
+
+    def __post_init__(self) -> None:
+        k = float(self.k)
+        if not (np.isfinite(k) and k >= 0):
+            raise ValueError(f"MatchAt: k must be a finite k >= 0, got {self.k!r}")
+        if self.part not in ("real", "imag", "both"):
+            raise ValueError(f"MatchAt: part must be 'real', 'imag' or 'both', got "
+                             f"{self.part!r}")
+        _check_selection("MatchAt", self.terms, self.columns, self.rows)
 
     @property
     def name(self) -> str:
@@ -170,6 +197,9 @@ class SlopeAtZero:
     rows: Sequence | None = None
     value: object = None
 
+    def __post_init__(self) -> None:
+        _check_selection("SlopeAtZero", self.terms, self.columns, self.rows)
+
     @property
     def name(self) -> str:
         return "SlopeAtZero"
@@ -184,6 +214,13 @@ class A2Bound:
     columns: Sequence | None = None
     rows: Sequence | None = None
 
+    def __post_init__(self) -> None:
+        b = float(self.bound)
+        if not (b >= 0):  # also NaN
+            raise ValueError(f"A2Bound: bound must be >= 0 (|A2_ij| <= bound), got "
+                             f"{self.bound!r}")
+        _check_selection("A2Bound", self.terms, self.columns, self.rows)
+
     @property
     def name(self) -> str:
         return f"A2Bound({self.bound:g})"
@@ -195,6 +232,12 @@ class RootBounds:
 
     lower: float
     upper: float
+
+    def __post_init__(self) -> None:
+        lo, hi = float(self.lower), float(self.upper)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi < 0):
+            raise ValueError(f"RootBounds needs lower < upper < 0 (stable roots), got "
+                             f"lower = {self.lower!r}, upper = {self.upper!r}")
 
     @property
     def name(self) -> str:
@@ -219,6 +262,22 @@ class Custom:
     lower: object = 0.0
     upper: object = 0.0
     name: str = "custom"
+
+    def __post_init__(self) -> None:
+        if not callable(self.func):
+            raise ValueError(f"Custom {self.name!r}: func must be callable, got "
+                             f"{type(self.func).__name__}")
+        lo, hi = np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
+        if np.isnan(lo).any() or np.isnan(hi).any():
+            raise ValueError(f"Custom {self.name!r}: lower and upper must not be NaN")
+        try:
+            bad = np.any(lo > hi)
+        except ValueError:
+            raise ValueError(f"Custom {self.name!r}: lower {lo.shape} and upper {hi.shape} do "
+                             f"not broadcast") from None
+        if bad:
+            raise ValueError(f"Custom {self.name!r}: lower > upper ({self.lower!r} > "
+                             f"{self.upper!r})")
 
 
 @dataclass(frozen=True)

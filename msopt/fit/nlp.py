@@ -859,7 +859,7 @@ def fit_nlp(
         "iterations": int(st.get("iter_count", 0)),
         "objective": best["eps"] ** 2,
         "constraint_violation": best["viol"],
-        "time_s": float(st.get("t_wall_total", np.nan)),
+        "time_s": float(records[best["start"]]["time_s"]),  # ALS warm start and Ipopt
     }
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=A0, A1=A1, A2=A2, D=D, E=E, R=R,

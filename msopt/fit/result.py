@@ -116,6 +116,22 @@ _ARRAYS = ("A0", "A1", "A2", "D", "E", "R", "roots", "weights", "history",
            "column_errors", "term_errors")
 _SCALARS = ("method", "weighting", "eps_total", "max_constraint_violation", "success",
             "status", "message", "nit", "time_s", "n_lag_states")
+# solver records of fit_nlp (and Roger's realization); JSON values, kept by save/load
+_RECORDS = ("solver_status", "ipopt", "starts", "warm_start_eps", "extra_violations",
+            "free_roots", "best_start", "root_activity", "root_bounds", "realization")
+
+
+def _plain(v):
+    """A JSON-ready copy of a record (numpy scalars and arrays to Python values)."""
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _plain(v.tolist())
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
 
 
 class FitResult(OptimizeResult):
@@ -162,6 +178,12 @@ class FitResult(OptimizeResult):
     constraints : ConstraintTable
         The constraints in force.
     lag_coefficients : ndarray, shape (m, n_rows, n_cols), only for ``method="roger"``
+
+    The NLP (:func:`msopt.fit.fit_nlp`) adds ``solver_status`` (Ipopt's return status),
+    ``ipopt`` (status, iterations, objective, constraint violation, time of the best
+    start), ``starts`` (one record per start), ``warm_start_eps``, ``extra_violations``
+    (per extra constraint), ``free_roots``, ``best_start`` and, with free roots,
+    ``root_bounds`` and ``root_activity``. :meth:`save` and :meth:`load` keep all of them.
     """
 
     def __repr__(self) -> str:
@@ -213,6 +235,7 @@ class FitResult(OptimizeResult):
         meta["n_lag_states"] = int(meta["n_lag_states"])
         meta["constraint_violations"] = self.constraint_violations
         meta["extra"] = {k: v for k, v in self.get("extra", {}).items()}
+        meta["records"] = {k: _plain(self[k]) for k in _RECORDS if k in self}
         arrays["meta_json"] = np.asarray(json.dumps(meta))
         for key, val in self.constraints.as_arrays().items():
             arrays["con_" + key] = val
@@ -246,8 +269,12 @@ class FitResult(OptimizeResult):
             raise ValueError(f"{str(path)!r} is not a msopt fit file: missing key(s) {missing}")
         res = cls({name: z[name] for name in _ARRAYS})
         meta = json.loads(str(z["meta_json"]))
-        res.update({k: v for k, v in meta.items() if k != "extra"})
+        res.update({k: v for k, v in meta.items() if k not in ("extra", "records")})
         res["extra"] = meta.get("extra", {})
+        records = meta.get("records", {})
+        if "root_bounds" in records:
+            records["root_bounds"] = tuple(records["root_bounds"])
+        res.update(records)
         res["constraints"] = ConstraintTable.from_arrays(
             {k[4:]: v for k, v in z.items() if k.startswith("con_")}
         )
