@@ -273,6 +273,19 @@ class FlutterResult:
     rigid_branches: tuple = ()
     flutter_modes: list = field(default_factory=list, repr=False)
 
+    @property
+    def damping_ratio(self) -> np.ndarray:
+        """Damping ratio ``zeta = -Re(root) / |root|`` of every branch (n_v, n_branch),
+        one convention for both methods: positive is stable, 1 / -1 for a stable /
+        unstable real root, 0 at a zero root. ``damping`` keeps each method's own
+        measure (p-k: the structural-damping-like ``g``, about ``-2 zeta`` for light
+        damping; state space: ``-zeta``)."""
+        r = np.asarray(self.roots, dtype=complex)
+        a = np.abs(r)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z = np.where(a > 0, -r.real / np.where(a > 0, a, 1.0), 0.0)
+        return z
+
     def first(self) -> dict | None:
         """The lowest-speed flutter point, or None."""
         return self.flutter[0] if self.flutter else None

@@ -122,6 +122,29 @@ def test_statespace_four_free_lags_within_a_tenth_percent(section):
     assert abs(err["speed_pct"]) < 0.1 and abs(err["frequency_pct"]) < 0.1
 
 
+def test_one_damping_ratio_convention_for_both_methods(section):
+    """``damping_ratio`` is zeta for p-k and state space alike: the state-space measure is
+    -zeta exactly, p-k's g is -2 zeta to second order in the damping; on lightly damped
+    roots the two methods agree (4 free lags reproduce the table)."""
+    v = np.linspace(160.0, 190.0, 7)  # across the flutter speed, 173.26 ft/s
+    pk = pk_flutter(section.aero, section.structure, section.rho, v)
+    fit = fit_nlp(section.aero, lags=4, free_roots=True)
+    ss = statespace_flutter(fit, section.structure, rho=section.rho, velocities=v)
+    np.testing.assert_allclose(ss.damping_ratio, -ss.damping, atol=1e-15)
+    z, g = pk.damping_ratio, pk.damping
+    assert np.all(np.abs(z + g / 2) <= 0.5 * g**2 + 1e-12)
+    # lightly damped roots (where the p-k method is exact at zero damping): p-k and the
+    # fitted model give the same zeta
+    light = 0
+    for j in range(2):
+        zs = np.array([ss.damping_ratio[i, np.argmin(np.abs(ss.roots[i] - pk.roots[i, j]))]
+                       for i in range(v.size)])
+        near = np.abs(z[:, j]) < 0.05
+        light += near.sum()
+        np.testing.assert_allclose(zs[near], z[near, j], atol=3e-3)
+    assert light >= 4
+
+
 def test_statespace_jones_exact_realization(section):
     """Jones's C(k) is an exact two-root minimum-state model: 172.86 ft/s."""
     fit = ts.jones_approximation(section.aero)

@@ -274,7 +274,7 @@ def fit_als(
             f"; eps_t increased by {increased:.2e} (relative) in a cycle: the least-squares "
             f"problems are ill-conditioned (too many roots for the data?)"
         )
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=a[..., 0], A1=a[..., 1],
         A2=a[..., 2], D=D, E=E, R=R, roots=R, method="als", history=history,

@@ -853,7 +853,7 @@ def fit_nlp(
             f"point found. Hint: raise NLPSettings.max_iter or try more starts"
         )
     if not best["ok"]:
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
     ipopt = {
         "status": best["status"],
         "iterations": int(st.get("iter_count", 0)),
