@@ -17,8 +17,12 @@ velocity inputs (Karpel 1990, Eq. 1):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # msopt.constraints imports this module
+    from .constraints import Constraints
 
 __all__ = ["AeroData", "Structure", "Problem", "rigid_body_modes"]
 
@@ -418,9 +422,15 @@ class Problem:
     velocities: np.ndarray | None = None
     name: str = ""
     description: str = ""
-    constraints: object = field(default=None, compare=False)
+    constraints: Constraints | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
+        if self.constraints is not None:
+            from .constraints import Constraints
+
+            if not isinstance(self.constraints, Constraints):
+                raise ValueError(f"Problem.constraints must be a msopt.Constraints or None, "
+                                 f"got {type(self.constraints).__name__}")
         if self.structure is not None and self.structure.n_s != self.aero.n_s:
             raise ValueError(
                 f"structure has {self.structure.n_s} modes but the aerodynamic table has "

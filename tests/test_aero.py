@@ -84,3 +84,6 @@ def test_structure_and_problem_checks():
         Problem(aero=d, structure=s)
     with pytest.raises(ValueError, match=r"rho must be positive, got -1"):
         Problem(aero=d, rho=-1)
+    with pytest.raises(ValueError, match=r"Problem.constraints must be a msopt.Constraints or "
+                                         r"None, got dict"):
+        Problem(aero=d, constraints={"kf": 1.0})
