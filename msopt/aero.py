@@ -27,6 +27,14 @@ if TYPE_CHECKING:  # msopt.constraints imports this module
 __all__ = ["AeroData", "Structure", "Problem", "rigid_body_modes"]
 
 
+def _floats(name: str, a) -> np.ndarray:
+    """``a`` as a float array, or an error naming the field."""
+    try:
+        return np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be real numbers, got {np.asarray(a)!r}") from None
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, copy=True)
     a.setflags(write=False)
@@ -103,7 +111,7 @@ class AeroData:
     rigid_modes: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        k = np.asarray(self.k, dtype=float)
+        k = _floats("k", self.k)
         if k.ndim != 1:
             raise ValueError(f"k must be one-dimensional, got shape {k.shape}")
         if k.size < 2:
@@ -300,6 +308,24 @@ def rigid_body_modes(K: np.ndarray, M: np.ndarray | None = None, *,
     Nastran's rigid-body "frequencies" of 1e-3 Hz against 10 Hz elastic modes
     qualify).
 
+    Parameters
+    ----------
+    K : array_like, shape (n, n)
+        Generalized stiffness matrix.
+    M : array_like, shape (n, n), optional
+        Generalized mass matrix. Only its diagonal is used, to normalize ``K`` as
+        ``K_ij / sqrt(M_ii M_jj)``; zero diagonal entries count as 1. Default: no
+        normalization (unit masses).
+    rtol : float
+        Relative tolerance on the (normalized) stiffness, against the largest
+        diagonal entry.
+
+    Returns
+    -------
+    tuple of int
+        Indices of the zero-stiffness coordinates, increasing. All ``n`` indices
+        when the diagonal of ``K`` is zero (an empty tuple for ``n = 0``).
+
     Raises
     ------
     ValueError
@@ -332,7 +358,7 @@ def rigid_body_modes(K: np.ndarray, M: np.ndarray | None = None, *,
 def _square(name: str, a, n: int | None, n2: int | None = None) -> np.ndarray | None:
     if a is None:
         return None
-    a = np.asarray(a, dtype=float)
+    a = _floats(name, a)
     _check_finite(name, a)
     if a.ndim == 1 and n2 is None:
         a = np.diag(a)
@@ -365,7 +391,7 @@ class Structure:
     Mcc: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        M = np.asarray(self.M, dtype=float)
+        M = _floats("M", self.M)
         n = M.shape[0] if M.ndim >= 1 else 0
         if n == 0:
             raise ValueError(f"M must be a square matrix, got shape {M.shape}")
@@ -375,7 +401,7 @@ class Structure:
         Msc = self.Msc
         Mcc = self.Mcc
         if Msc is not None:
-            Msc = np.asarray(Msc, dtype=float)
+            Msc = _floats("Msc", Msc)
             if Msc.ndim != 2 or Msc.shape[0] != n:
                 raise ValueError(f"Msc must have shape ({n}, n_c), got {Msc.shape}")
             _check_finite("Msc", Msc)
@@ -459,7 +485,7 @@ class Problem:
                 raise ValueError(f"rho must be positive, got {self.rho!r}")
             object.__setattr__(self, "rho", rho)
         if self.velocities is not None:
-            v = np.atleast_1d(np.asarray(self.velocities, dtype=float))
+            v = np.atleast_1d(_floats("velocities", self.velocities))
             _check_finite("velocities", v)
             if (v <= 0).any():
                 raise ValueError(f"velocities must be positive, got {v}")

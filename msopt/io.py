@@ -61,7 +61,21 @@ def _scalar(arrays, key, kind, source):
 
 
 def aero_to_arrays(data: AeroData) -> dict[str, np.ndarray]:
-    """The table's fields as ``.npz`` arrays (the keys of :data:`NPZ_KEYS`)."""
+    """The table's fields as ``.npz`` arrays (the keys of :data:`NPZ_KEYS`).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``k`` (n_k,), ``Q`` (n_k, n_rows, n_cols), ``row_labels`` (n_rows,),
+        ``col_labels`` (n_cols,) and ``rigid_modes`` (n_rigid,) arrays; ``b``,
+        ``mach``, ``n_s``, ``n_c``, ``n_g``, ``n_h`` and ``units`` as 0-d arrays. The
+        inverse of :func:`aero_from_arrays`.
+    """
     return {
         "k": np.asarray(data.k),
         "Q": np.asarray(data.Q),
@@ -80,6 +94,21 @@ def aero_to_arrays(data: AeroData) -> dict[str, np.ndarray]:
 
 def aero_from_arrays(arrays: Mapping[str, np.ndarray], *, source: str = "arrays") -> AeroData:
     """Build an :class:`AeroData` from arrays with the ``.npz`` keys.
+
+    Parameters
+    ----------
+    arrays : mapping of str to array_like
+        Arrays under the keys of the module's ``.npz`` schema: ``k`` (n_k,), ``Q``
+        (n_k, n_rows, n_cols) and ``b`` required; ``mach``, ``n_s``, ``n_c``, ``n_g``,
+        ``n_h``, ``units`` (scalars), ``row_labels``, ``col_labels`` and
+        ``rigid_modes`` optional. Other keys (structure, flight data) are ignored.
+    source : str
+        Name of the origin (e.g. the file path), put in front of error messages.
+
+    Returns
+    -------
+    AeroData
+        The validated table.
 
     Raises
     ------
@@ -118,6 +147,17 @@ def aero_from_arrays(arrays: Mapping[str, np.ndarray], *, source: str = "arrays"
 
 def read_npz(path: str | os.PathLike) -> Problem:
     """Read a table (and optional structure and flight data) from an ``.npz`` file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.npz`` file, with the keys of the module's schema (:data:`NPZ_KEYS`).
+
+    Returns
+    -------
+    Problem
+        The table, the structure when ``M`` and ``K`` are given, and ``rho``,
+        ``velocities``, ``name`` (default: the file's stem) and ``description``.
 
     Raises
     ------
@@ -164,7 +204,23 @@ def read_npz(path: str | os.PathLike) -> Problem:
 
 
 def write_npz(path: str | os.PathLike, problem: Problem | AeroData) -> Path:
-    """Write a table (and the structure and flight data of a :class:`Problem`)."""
+    """Write a table (and the structure and flight data of a :class:`Problem`).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write, exactly this name (a compressed ``.npz`` archive; no
+        suffix is added).
+    problem : Problem or AeroData
+        What to write: the table's arrays (:func:`aero_to_arrays`) and, for a
+        :class:`Problem`, its structure (``M``, ``K``, ``B`` and, when set, ``Msc``,
+        ``Mcc``), ``rho``, ``velocities``, ``name`` and ``description`` where given.
+
+    Returns
+    -------
+    Path
+        The file written: ``path`` as given, as a :class:`~pathlib.Path`.
+    """
     if isinstance(problem, AeroData):
         problem = Problem(aero=problem)
     arrays = aero_to_arrays(problem.aero)
@@ -184,7 +240,8 @@ def write_npz(path: str | os.PathLike, problem: Problem | AeroData) -> Path:
     if problem.description:
         arrays["description"] = np.asarray(problem.description)
     path = Path(path)
-    np.savez_compressed(path, **arrays)
+    with open(path, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
+        np.savez_compressed(fh, **arrays)
     return path
 
 

@@ -18,6 +18,10 @@ def test_npz_round_trip(tmp_path):
     assert q.aero.col_labels == p.aero.col_labels and q.aero.units == "ft,slug,s"
     np.testing.assert_array_equal(q.structure.Msc, p.structure.Msc)
     assert q.rho == p.rho and q.name == "typical_section_flap"
+    bare = write_npz(tmp_path / "table", p)  # exactly the name given, no suffix added
+    assert bare == tmp_path / "table" and bare.is_file()
+    assert not (tmp_path / "table.npz").exists()
+    np.testing.assert_array_equal(read_npz(bare).aero.Q, p.aero.Q)
     np.testing.assert_array_equal(q.velocities, p.velocities)
 
 
@@ -46,6 +50,13 @@ def test_npz_errors(tmp_path):
     np.savez(tmp_path / "e.npz", k=[0.0, 1.0], Q=np.ones((2, 2, 2)), b=1.0, M=np.eye(2))
     with pytest.raises(ValueError, match=r"needs both M and K"):
         read_npz(tmp_path / "e.npz")
+    for name, bad in (("k", dict(k=["x", "y"], Q=np.ones((2, 1, 1)))),
+                      ("M", dict(k=[0.0, 1.0], Q=np.ones((2, 1, 1)), M=[["a"]], K=[[1.0]])),
+                      ("velocities", dict(k=[0.0, 1.0], Q=np.ones((2, 1, 1)),
+                                          velocities=["fast"]))):
+        np.savez(tmp_path / "f.npz", b=1.0, **bad)
+        with pytest.raises(ValueError, match=rf"f.npz: {name} must be real numbers, got "):
+            read_npz(tmp_path / "f.npz")
 
 
 def test_read_ha145b_op4():
