@@ -121,7 +121,27 @@ class Sensor:
 
 
 def check_positive_definite(name: str, M: np.ndarray) -> None:
-    """Raise ValueError unless ``M`` is symmetric positive definite."""
+    """Raise ValueError unless ``M`` is symmetric positive definite.
+
+    Parameters
+    ----------
+    name : str
+        Name of the matrix in the error message (e.g. ``"M"``).
+    M : array_like, shape (n, n)
+        The matrix to check. Symmetry is tested to a relative tolerance of 1e-10
+        (absolute 1e-14 times the largest entry), definiteness by a Cholesky
+        factorization.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    ValueError
+        ``M`` is not symmetric, or not positive definite (the message gives its
+        smallest eigenvalue).
+    """
     M = np.asarray(M, dtype=float)
     if not np.allclose(M, M.T, rtol=1e-10, atol=1e-14 * np.abs(M).max()):
         raise ValueError(f"{name} must be symmetric")
@@ -422,11 +442,40 @@ def direct_response(Qfun, structure: Structure, flight: FlightCondition, omega, 
     input layout of :func:`ase_model` (per unit ``delta`` with ``delta' = i omega delta``,
     ``delta'' = -omega^2 delta``, and per unit ``w`` with ``w' = i omega w``).
 
+    Parameters
+    ----------
+    Qfun : callable
+        ``Qfun(k)`` returns the complex force coefficients at the reduced frequency
+        ``k``, an array of shape (n_rows, n_cols) laid out as :class:`~msopt.aero.AeroData`
+        (rows ``n_s + n_h``, columns ``n_s + n_c + n_g``), e.g. the tabulated ``Q`` or
+        a fit evaluated at ``s_bar = i k``.
+    structure : Structure
+        ``M, B, K`` and, with control surfaces, ``Msc`` (and ``Mcc`` for hinge rows).
+    flight : FlightCondition
+        Air density and true airspeed: ``V`` and ``q``.
+    omega : array_like, shape (n_omega,)
+        Circular frequencies (a scalar is taken as one frequency).
+    b : float
+        Reference semichord, for ``k = omega b / V``.
+    n_s, n_c, n_g, n_h : int
+        Number of structural, control-surface and gust columns and of hinge-moment
+        rows of ``Qfun(k)``.
+    sensors : sequence of Sensor
+        Each adds one output, ``psi . xi`` times 1, ``i omega`` or ``-omega^2``
+        according to its kind.
+    hinge_outputs : bool
+        Output the hinge moments (Eq. 13) when ``n_h > 0``.
+    modal_outputs : bool
+        Also output the generalized coordinates ``xi`` (n_s outputs, first).
+    force_inputs : bool
+        Add generalized-force inputs ``f`` (n_s columns, last).
+
     Returns
     -------
     ndarray, shape (n_omega, n_out, n_c + n_g (+ n_s))
         Columns: each control surface, each gust, then (``force_inputs``) each
-        generalized force.
+        generalized force. Outputs in the order of :func:`ase_model`: ``xi``
+        (``modal_outputs``), the sensors, then the hinge moments.
     """
     V, q = flight.V, flight.q
     omega = np.atleast_1d(np.asarray(omega, dtype=float))

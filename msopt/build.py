@@ -95,7 +95,34 @@ def _term_spec(row: dict) -> TermSpec:
 
 
 def spec_constraints(spec: BuildSpec, default: Constraints | None) -> Constraints:
-    """The problem's recommended constraints with the file's ``[constraints]`` on top."""
+    """The problem's recommended constraints with the file's ``[constraints]`` on top.
+
+    Parameters
+    ----------
+    spec : BuildSpec
+        A validated problem file (:func:`msopt.problemfile.load_spec`); its
+        ``constraints`` table holds the global keys of :class:`~msopt.constraints.Constraints`
+        and the ``columns`` / ``terms`` rows (each a table with ``column``, or ``row``
+        and ``column``, and the :class:`~msopt.constraints.TermSpec` keys; ``kf`` or
+        ``kg = false`` removes that match).
+    default : Constraints or None
+        The problem's recommended constraints (``Problem.constraints``); ``None``
+        means the library default ``Constraints()``.
+
+    Returns
+    -------
+    Constraints
+        ``default`` with each global key given in the file replaced. The file's
+        ``columns`` (``terms``) rows, when there are any, replace those of ``default``
+        as a whole; otherwise the default's are kept.
+
+    Raises
+    ------
+    ValueError
+        A :class:`~msopt.problemfile.ProblemFileError` for ``kf`` or ``kg = true`` in a
+        column or term row; a ValueError of :class:`~msopt.constraints.Constraints`
+        for a bad value (``kf``, ``kg`` not positive, ``k0_tol < 0``).
+    """
     c = default if default is not None else Constraints()
     cs = dict(spec.constraints)
     cols = {int(r["column"]): _term_spec(r) for r in cs.pop("columns", [])}

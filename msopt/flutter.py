@@ -190,11 +190,31 @@ def divergence(data: AeroData, structure: Structure, rho: float, *,
     every q; its divergence in flight is the "free" kind found by :func:`pk_flutter`
     inside the sweep).
 
+    Parameters
+    ----------
+    data : AeroData
+        The table; ``Q_R(0)`` is the real part of its structural block (n_s, n_s) at
+        k = 0, interpolated (extrapolated when the table has no k = 0 point) as in
+        :class:`QInterpolator`.
+    structure : Structure
+        Its stiffness ``K`` (n_s, n_s); with rigid-body modes ``M``, ``K`` and ``B``
+        are restricted to the elastic modes.
+    rho : float
+        Air density (units of the data), for the speed ``V = sqrt(2 q / rho)``.
+    interpolation : {"cubic", "linear"}
+        Interpolation of ``Q`` between the tabulated k (module docstring).
+
     Returns
     -------
     list of dict
         ``speed``, ``dynamic_pressure``, ``kind`` (``"static"``, or ``"restrained"``
-        with rigid-body modes), sorted by speed.
+        with rigid-body modes), sorted by speed. Empty when there is no divergence,
+        or when every structural mode is a rigid-body mode.
+
+    Raises
+    ------
+    ValueError
+        ``interpolation`` is not ``"cubic"`` or ``"linear"``.
     """
     kind = "static"
     if data.rigid_modes:
@@ -902,7 +922,23 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
 
 def compare_flutter(model: dict | None, baseline: dict | None) -> dict:
     """Percentage errors of a model's flutter point against a baseline (the paper's Fig. 8):
-    ``100 (model - baseline) / baseline`` for q, V and omega."""
+    ``100 (model - baseline) / baseline`` for q, V and omega.
+
+    Parameters
+    ----------
+    model : dict or None
+        The model's flutter point, an entry of :attr:`FlutterResult.flutter` (e.g.
+        ``statespace_flutter(...).first()``): needs ``dynamic_pressure``, ``speed`` and
+        ``frequency_rad_s``. None when the model has no flutter point.
+    baseline : dict or None
+        The reference flutter point in the same form (e.g. ``pk_flutter(...).first()``).
+
+    Returns
+    -------
+    dict
+        ``dynamic_pressure_pct``, ``speed_pct``, ``frequency_pct`` (floats, percent);
+        all None when ``model`` or ``baseline`` is None.
+    """
     if model is None or baseline is None:
         return {"dynamic_pressure_pct": None, "speed_pct": None, "frequency_pct": None}
 

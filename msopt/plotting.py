@@ -32,7 +32,22 @@ def _figure(nrows, ncols, figsize, axes=None, **kw):
 def important_terms(fit, n: int = 4) -> list[tuple[int, int]]:
     """``n`` important terms in different columns: each column's term with the largest
     weighted magnitude (Eq. 32), the columns ordered by it, ties (normalized weights make
-    many terms 1) broken by the unweighted magnitude."""
+    many terms 1) broken by the unweighted magnitude.
+
+    Parameters
+    ----------
+    fit : FitResult
+        The fit; its table ``data.Q`` and ``weights``, both (n_k, n_rows, n_cols), give
+        the magnitudes (maximum over k).
+    n : int
+        Number of terms wanted.
+
+    Returns
+    -------
+    list of (int, int)
+        ``(row, column)`` indices, at most one per column, most important first;
+        ``min(n, n_cols)`` of them.
+    """
     Q = np.abs(fit.data.Q).max(axis=0)
     qbar = (fit.weights * np.abs(fit.data.Q)).max(axis=0)
     best = []
@@ -44,7 +59,20 @@ def important_terms(fit, n: int = 4) -> list[tuple[int, int]]:
 
 
 def speed_unit(units: str) -> str:
-    """The speed unit of a unit system string (``"in,lbf,s"`` -> ``"in/s"``)."""
+    """The speed unit of a unit system string (``"in,lbf,s"`` -> ``"in/s"``).
+
+    Parameters
+    ----------
+    units : str
+        Unit system as in ``AeroData.units``: ``"SI"`` (any case), or comma-separated
+        length, force, time units; may be empty.
+
+    Returns
+    -------
+    str
+        ``"m/s"`` for SI, ``"<length>/<time>"`` (first and last entries) for a list
+        of at least three units, else ``"units of the data"``.
+    """
     u = (units or "").strip()
     if u.upper() == "SI":
         return "m/s"
@@ -257,7 +285,23 @@ def compare_chart(comparison, *, axes=None):
 
 
 def save(fig, path: str | os.PathLike, *, dpi: int = 110) -> Path:
-    """Write a figure as PNG (any figure: one of pyplot's stays open)."""
+    """Write a figure as PNG (any figure: one of pyplot's stays open).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure, e.g. one returned by the functions of this module.
+    path : str or path-like
+        The file to write; matplotlib takes the format from its suffix (``.png``),
+        PNG when it has none.
+    dpi : int
+        Resolution, dots per inch.
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`~pathlib.Path`.
+    """
     path = Path(path)
     fig.savefig(path, dpi=dpi)
     return path

@@ -148,6 +148,21 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
                ) -> BuildSpec:
     """Parse and validate problem-file text.
 
+    Parameters
+    ----------
+    text : str
+        The TOML text of a problem file.
+    base_dir : str or path-like
+        Directory in which a relative ``[data] source`` path is looked up by
+        :func:`msopt.build.build`; stored as ``BuildSpec.base_dir``.
+    name : str
+        Name of the text (e.g. its file path), put in front of error messages.
+
+    Returns
+    -------
+    BuildSpec
+        The file's tables as plain Python values, with ``base_dir`` and ``text``.
+
     Raises
     ------
     ProblemFileError
@@ -222,6 +237,16 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
 
 def load_spec(path: str | os.PathLike) -> BuildSpec:
     """Read a problem file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The TOML problem file (UTF-8); its directory becomes ``BuildSpec.base_dir``.
+
+    Returns
+    -------
+    BuildSpec
+        The validated file (:func:`parse_spec`).
 
     Raises
     ------

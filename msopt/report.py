@@ -41,7 +41,27 @@ def _img(path: Path, alt: str) -> str:
 
 
 def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
-    """Write ``report.html`` in ``outdir`` and return its path."""
+    """Write ``report.html`` in ``outdir`` and return its path.
+
+    Parameters
+    ----------
+    outdir : path-like
+        Existing directory to write into.
+    summary : dict
+        The build summary (``BuildResult.summary``, as in ``summary.json``): the keys
+        ``source``, ``units``, ``table``, ``fit``, ``constraints``, ``model``,
+        ``checks``, ``flutter``, ``times_s`` and ``versions`` are read; ``title``,
+        ``weighting_floor`` and ``compare`` are optional.
+    outputs : dict
+        Files written by the build (``BuildResult.outputs``); the PNG figures under
+        ``figure_fit_curves``, ``figure_column_errors``, ``figure_vg_vf``,
+        ``figure_root_locus`` and ``figure_compare``, where present, are embedded.
+
+    Returns
+    -------
+    Path
+        ``outdir / "report.html"``.
+    """
     s = summary
     fit = s["fit"]
     parts = [f"<h1>msopt build: {html.escape(s.get('title') or s['source'])}</h1>"]

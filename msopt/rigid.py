@@ -49,7 +49,21 @@ ANTISYMMETRIC_MOTIONS = ("lateral", "roll", "yaw")
 
 def motion_of(label: str) -> str:
     """The motion a rigid-body mode's label names (``"plunge"`` ... ``"surge"``), or
-    ``"rigid"`` when the label names none."""
+    ``"rigid"`` when the label names none.
+
+    Parameters
+    ----------
+    label : str
+        A mode label, e.g. a column label of the table; matched without regard to
+        case against the names of :data:`MOTION_NAMES` anywhere in it, then against
+        aliases (``"heave"`` for plunge, ``"sway"``, ``"side"``, ``"sideslip"`` for
+        lateral, ``"fore-aft"`` for surge).
+
+    Returns
+    -------
+    str
+        One of :data:`MOTION_NAMES`, or ``"rigid"``.
+    """
     low = label.lower()
     for name in MOTION_NAMES:
         if name in low:
@@ -105,7 +119,19 @@ def _limit(k: np.ndarray, vals: np.ndarray) -> np.ndarray:
 
 
 def low_frequency(data: AeroData) -> LowFrequency:
-    """Estimate ``Re Q(0)`` and ``Q'(0)`` for every term (see :class:`LowFrequency`)."""
+    """Estimate ``Re Q(0)`` and ``Q'(0)`` for every term (see :class:`LowFrequency`).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; its lowest (three) reduced frequencies are used.
+
+    Returns
+    -------
+    LowFrequency
+        ``Q0`` and ``slope``, both (n_rows, n_cols) and read-only, and the ``rule``
+        that produced them.
+    """
     k, Q = np.asarray(data.k), np.asarray(data.Q)
     nz = np.flatnonzero(k > 0)[:3]
     if k[0] == 0.0:
@@ -170,6 +196,17 @@ def rigid_kinematics(data: AeroData, low: LowFrequency | None = None, *,
     ``C`` (a translation or a roll about the flow has no steady force), ``slope``
     is changed only along the image of ``C`` (the translations paired with the
     rotations).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; its ``rigid_modes`` are the rigid-body columns and ``b`` scales
+        the relation.
+    low : LowFrequency, optional
+        The table's limits at k -> 0; default :func:`low_frequency` of ``data``.
+    rank_tol : float
+        Singular values of the least-squares ``C`` (dimensionless) above this count
+        towards its rank.
 
     Returns
     -------

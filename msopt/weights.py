@@ -24,7 +24,18 @@ __all__ = [
 
 
 def uniform_weights(data: AeroData) -> np.ndarray:
-    """All weights equal to 1 (no weighting)."""
+    """All weights equal to 1 (no weighting).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; gives the shape.
+
+    Returns
+    -------
+    ndarray, shape (n_k, n_rows, n_cols)
+        Ones.
+    """
     return np.ones(data.Q.shape)
 
 
@@ -38,6 +49,11 @@ def normalized_weights(data: AeroData) -> np.ndarray:
     Makes the fit independent of how the modes are scaled (for terms whose
     largest magnitude exceeds 1).
 
+    Parameters
+    ----------
+    data : AeroData
+        The table; ``Q`` has shape (n_k, n_rows, n_cols).
+
     Returns
     -------
     ndarray, shape (n_k, n_rows, n_cols)
@@ -49,6 +65,19 @@ def normalized_weights(data: AeroData) -> np.ndarray:
 
 def check_weights(data: AeroData, W) -> np.ndarray:
     """Validate a weight array against ``data``.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table the weights are for; gives the shape and the row and column labels
+        of the error messages.
+    W : array_like, shape (n_k, n_rows, n_cols)
+        The weights (Eq. 30), one per term and tabulated k.
+
+    Returns
+    -------
+    ndarray, shape (n_k, n_rows, n_cols)
+        ``W`` as a float array.
 
     Raises
     ------
@@ -91,11 +120,27 @@ def make_weights(data: AeroData, weighting) -> tuple[np.ndarray, str]:
     """Weights from a name (``"none"``, ``"normalized"``), a :class:`PhysicalWeighting`
     or an array.
 
+    Parameters
+    ----------
+    data : AeroData
+        The table to weight.
+    weighting : {"none", "normalized"}, PhysicalWeighting or array_like
+        ``"none"`` (:func:`uniform_weights`) or ``"normalized"`` (Eq. 31,
+        :func:`normalized_weights`), in any case; a :class:`PhysicalWeighting`
+        (Eq. 33-49, :func:`physical_weights`); or user weights of shape
+        (n_k, n_rows, n_cols).
+
     Returns
     -------
     W : ndarray, shape (n_k, n_rows, n_cols)
     name : str
         ``"none"``, ``"normalized"``, ``"physical"`` or ``"user"``.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, the errors of :func:`physical_weights`, or weights that
+        fail :func:`check_weights`.
     """
     if isinstance(weighting, PhysicalWeighting):
         return check_weights(data, physical_weights(data, weighting)), "physical"
@@ -113,7 +158,20 @@ def make_weights(data: AeroData, weighting) -> tuple[np.ndarray, str]:
 
 
 def weighted_magnitudes(data: AeroData, W) -> np.ndarray:
-    """Weighted magnitudes of the tabulated terms, Eq. 32: ``Qbar = W |Q|``."""
+    """Weighted magnitudes of the tabulated terms, Eq. 32: ``Qbar = W |Q|``.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; ``Q`` has shape (n_k, n_rows, n_cols).
+    W : array_like, shape (n_k, n_rows, n_cols)
+        The weights (not validated; any array that broadcasts against ``Q``).
+
+    Returns
+    -------
+    ndarray, shape (n_k, n_rows, n_cols)
+        ``W |Q|``, real.
+    """
     return np.asarray(W) * np.abs(data.Q)
 
 
@@ -130,6 +188,25 @@ def dryden_psd(k, *, V: float, b: float, scale_length: float, intensity: float =
         \\Phi_w(\\omega) = \\sigma^2 \\frac{L}{\\pi V}
             \\frac{1 + 3 (L \\omega / V)^2}{\\left(1 + (L \\omega / V)^2\\right)^2},
         \\qquad \\omega = k V / b
+
+    Parameters
+    ----------
+    k : array_like, shape (n,)
+        Reduced frequencies (for a scalar k the result is a scalar).
+    V : float
+        True airspeed.
+    b : float
+        Reference semichord (length unit of ``scale_length``).
+    scale_length : float
+        Dryden scale length L, in the data's length unit
+        (:func:`default_gust_scale_length`).
+    intensity : float
+        Gust intensity sigma (RMS vertical gust velocity).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``Phi_w(omega)`` at ``omega = k V / b``.
     """
     x = np.asarray(k, dtype=float) * scale_length / b
     return intensity**2 * scale_length / (np.pi * V) * (1 + 3 * x**2) / (1 + x**2) ** 2
@@ -137,6 +214,17 @@ def dryden_psd(k, *, V: float, b: float, scale_length: float, intensity: float =
 
 def default_gust_scale_length(units: str) -> float:
     """2500 ft (the Dryden scale length above 2000 ft, MIL-F-8785C) in the data's length unit.
+
+    Parameters
+    ----------
+    units : str
+        Unit system as in ``AeroData.units``: ``"SI"`` or comma-separated units whose
+        first entry is the length unit, one of ``in``, ``ft``, ``m``, ``mm`` (any case).
+
+    Returns
+    -------
+    float
+        2500 ft in that length unit (e.g. 30000.0 for ``"in,lbf,s"``, 762.0 for SI).
 
     Raises
     ------
@@ -265,7 +353,31 @@ def static_control_law(gains, *, actuators=(), sensor_kinds=(), min_gain: float 
 
 
 def physical_weights(data: AeroData, pw: PhysicalWeighting) -> np.ndarray:
-    """Physical weights, Eq. 33-49 (see :class:`PhysicalWeighting`)."""
+    """Physical weights, Eq. 33-49 (see :class:`PhysicalWeighting`).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table to weight.
+    pw : PhysicalWeighting
+        The nominal condition, structure, sensors, control law and gust points.
+
+    Returns
+    -------
+    ndarray, shape (n_k, n_rows, n_cols)
+        The weights, each group normalized (Eq. 36, 40, 43, 49) and raised to
+        ``pw.floor`` where the floor applies. When ``C(0)`` is singular (rigid-body
+        modes) its pseudo-inverse is used at k = 0, with a RuntimeWarning.
+
+    Raises
+    ------
+    ValueError
+        No structure or one with another number of modes; control columns without
+        ``Msc``, sensors or a control law; gust columns without ``gust_points`` or
+        with ones of the wrong shape, or no ``scale_length`` and units that name no
+        known length unit; ``C(ik)`` singular at a k > 0 (Eq. 33); a group whose
+        weights are all zero; a vanishing hinge moment ``T_c,ii`` (Eq. 44).
+    """
     s = pw.structure
     n_s, n_c, n_g, n_h = data.n_s, data.n_c, data.n_g, data.n_h
     if s is None or s.n_s != n_s:

@@ -23,3 +23,22 @@ def test_the_examples_exist():
     counts = {name: doctest.testmod(importlib.import_module(name)).attempted
               for name in MODULES}
     assert sum(counts.values()) >= 8, counts
+
+
+def test_public_functions_document_their_parameters():
+    """Every public function of the package (in a module's ``__all__``, with arguments)
+    has a numpydoc Parameters section."""
+    import inspect
+
+    missing = []
+    for name in MODULES:
+        if "._" in name or name == "msopt.cli":
+            continue
+        module = importlib.import_module(name)
+        for attr in getattr(module, "__all__", []):
+            obj = getattr(module, attr, None)
+            if (inspect.isfunction(obj) and obj.__module__ == name
+                    and inspect.signature(obj).parameters
+                    and "Parameters\n" not in (obj.__doc__ or "")):
+                missing.append(f"{name}.{attr}")
+    assert not missing, missing

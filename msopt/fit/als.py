@@ -26,6 +26,18 @@ def default_D(n_rows: int, m: int) -> np.ndarray:
     ``D[i, n_rows + i] = 1``. (The OCR copy of the paper prints the indices
     ``D_(n+i)i`` and ``D_i(m+i)``, which fall outside the matrix; this is the
     reading that keeps them inside.)
+
+    Parameters
+    ----------
+    n_rows : int
+        Number of rows of the table (rows of D), >= 1.
+    m : int
+        Number of roots (columns of D), >= 1.
+
+    Returns
+    -------
+    ndarray, shape (n_rows, m)
+        Ones at ``(i mod n_rows, i mod m)`` for ``i < max(n_rows, m)``, zeros elsewhere.
     """
     D = np.zeros((n_rows, m))
     for i in range(max(n_rows, m)):
@@ -42,6 +54,21 @@ def initial_D(data: AeroData, W: np.ndarray, m: int) -> np.ndarray:
     paper's identity-like default (:func:`default_D`) it transforms with the data:
     flipping the sign of a mode (its row and column of Q) flips the same row of D,
     so the fit does not depend on the arbitrary signs of the mode shapes.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; ``Q`` has shape (n_k, n_rows, n_cols).
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights of the fit (Eq. 30), applied to ``Q`` before the decomposition.
+    m : int
+        Number of roots (columns of D), >= 1.
+
+    Returns
+    -------
+    ndarray, shape (n_rows, m)
+        Unit columns: the left singular vectors in order, repeated cyclically when
+        ``m > r``.
     """
     Q = np.asarray(data.Q) * W
     X = np.concatenate([Q.real, Q.imag], axis=0).transpose(1, 0, 2).reshape(data.n_rows, -1)

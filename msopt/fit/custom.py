@@ -89,6 +89,25 @@ def term_mask(data: AeroData, terms=None, columns=None, rows=None) -> np.ndarray
     """Boolean (n_rows, n_cols) selection: all terms, listed ``terms``, or whole
     ``columns`` / ``rows``.
 
+    Give at most one of ``terms``, ``columns`` and ``rows``; with none, every term
+    is selected.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; gives ``n_rows`` and ``n_cols``.
+    terms : sequence of (int, int), optional
+        ``(row, column)`` index pairs of the selected terms.
+    columns : sequence of int, optional
+        Column indices: every term of each listed column.
+    rows : sequence of int, optional
+        Row indices: every term of each listed row.
+
+    Returns
+    -------
+    ndarray of bool, shape (n_rows, n_cols)
+        True on the selected terms.
+
     Raises
     ------
     ValueError

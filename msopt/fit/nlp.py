@@ -139,6 +139,21 @@ def default_root_bounds(data: AeroData, table: ConstraintTable | None = None):
     The paper spaces its roots between -0.1 and -5.0 for k up to 2.5, about
     ``2 k_max``; roots much beyond the tabulated range act as polynomial terms the
     data cannot tell apart, and a free-root optimum drifts there (HA145B does).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; its reduced frequencies ``k`` set the bounds.
+    table : ConstraintTable, optional
+        The resolved constraints; the tabulated point at its ``k0_index`` (a near-zero
+        k accepted as k = 0) is left out of ``k_min``. Default: no point is left out
+        but an exact k = 0.
+
+    Returns
+    -------
+    lo, hi : float
+        ``lo = -2 k_max`` and ``hi = -0.01 k_min``, the bounds ``lo <= r_p <= hi < 0``
+        of :func:`fit_nlp`'s ``root_bounds``.
     """
     k = np.asarray(data.k)
     skip = table.k0_index if table is not None else -1
@@ -566,6 +581,28 @@ def initial_free_roots(data: AeroData, m: int, lo: float, hi: float, gap: float)
     and respect the gap; otherwise roots spaced geometrically over the part of
     ``[lo, hi]`` inside ``[-k_max, -0.05 k_max]``, or, when that leaves too little
     room, stepping down from ``lo`` at the ratio ``1.001 (1 + gap)``.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; its highest reduced frequency ``k_max`` scales the roots.
+    m : int
+        Number of roots (lag states), >= 1.
+    lo, hi : float
+        Bounds of the free roots, ``lo < hi < 0``.
+    gap : float
+        Minimum relative separation, ``r_{p+1} <= (1 + gap) r_p``
+        (``NLPSettings.min_gap``).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        Distinct negative roots in ``[lo, hi]``, sorted nearest zero first.
+
+    Raises
+    ------
+    ValueError
+        ``m < 1``, or ``m`` roots with relative gap ``gap`` do not fit in ``[lo, hi]``.
     """
     r = default_roots(data, m)
     r = np.sort(r)[::-1]
@@ -615,7 +652,25 @@ def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -
     """For each free root (sorted nearest zero first), the constraints it sits on:
     ``"free"``, or any of ``"upper bound"`` (``r = hi``, nearest zero allowed),
     ``"lower bound"`` (``r = lo``), ``"gap to previous"``, ``"gap to next"`` (the
-    minimum relative gap to the neighbour), joined by ``" + "``; ``rtol`` relative."""
+    minimum relative gap to the neighbour), joined by ``" + "``; ``rtol`` relative.
+
+    Parameters
+    ----------
+    roots : array_like, shape (m,)
+        The free roots, sorted nearest zero first (as in a fit result).
+    lo, hi : float
+        Bounds of the free roots, ``lo <= r_p <= hi < 0``.
+    gap : float
+        Minimum relative separation of neighbouring roots,
+        ``r_{p+1} <= (1 + gap) r_p`` (``NLPSettings.min_gap``).
+    rtol : float
+        Relative tolerance within which a root counts as on a bound or a gap.
+
+    Returns
+    -------
+    list of str, length m
+        One entry per root, e.g. ``"free"`` or ``"upper bound + gap to next"``.
+    """
     r = np.asarray(roots, dtype=float)
     out = []
     for p, x in enumerate(r):

@@ -48,6 +48,15 @@ def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
 def fit_errors(data: AeroData, Qfit: np.ndarray, W: np.ndarray) -> dict:
     """Errors of an approximation evaluated at the tabulated k (Eq. 30, Fig. 6).
 
+    Parameters
+    ----------
+    data : AeroData
+        The table; its ``Q`` has shape (n_k, n_rows, n_cols).
+    Qfit : ndarray, shape (n_k, n_rows, n_cols), complex
+        The approximation at the tabulated k (:func:`evaluate_approximation`).
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        Weights of the errors ``|Q~ - Q|`` (or any array that broadcasts to that shape).
+
     Returns
     -------
     dict
@@ -64,7 +73,24 @@ def fit_errors(data: AeroData, Qfit: np.ndarray, W: np.ndarray) -> dict:
 
 
 def slope_at_zero(A1, D, E, R) -> np.ndarray:
-    """``dQ~/d(ik)`` at k = 0: ``A1 - D R^-1 E`` (real, (n_rows, n_cols))."""
+    """``dQ~/d(ik)`` at k = 0: ``A1 - D R^-1 E`` (real, (n_rows, n_cols)).
+
+    The derivative of Eq. 18 with respect to ``s_bar = i k`` at ``s_bar = 0``.
+
+    Parameters
+    ----------
+    A1 : array_like, shape (n_rows, n_cols)
+        Coefficient of ``s_bar`` in Eq. 18.
+    D : array_like, shape (n_rows, n_lag)
+    E : array_like, shape (n_lag, n_cols)
+    R : array_like, shape (n_lag,)
+        Diagonal of R (the roots, non-zero).
+
+    Returns
+    -------
+    ndarray, shape (n_rows, n_cols)
+        The slope ``A1 - D R^-1 E``.
+    """
     return np.asarray(A1) - (np.asarray(D) / np.asarray(R)[None, :]) @ np.asarray(E)
 
 
