@@ -498,11 +498,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
                   "k": [float(x) for x in aero.k], "b": aero.b, "mach": aero.mach,
                   "rigid_modes": [aero.col_labels[i] for i in aero.rigid_modes]},
         "constraints": fit.constraints.describe().splitlines(),
-        "fit": fit.summary() | {
-            "solver_status": fit.get("solver_status"),
-            "als_eps_total": fit.get("als_eps_total"),
-            "starts": fit.get("starts"),
-        },
+        "fit": fit.summary() | {"als_eps_total": fit.get("als_eps_total")},
         "model": {"reference_velocity": V_ref, "rho": rho,
                   "dynamic_pressure": 0.5 * rho * V_ref**2, "n_states": model.n_states,
                   "n_lag_states": model.n_lag, "state_labels": list(model.state_labels),

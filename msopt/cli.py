@@ -288,10 +288,6 @@ def _cmd_fit(args) -> int:
     for w in caught:
         print(f"msopt: warning: {w.message}", file=sys.stderr)
     out = res.summary()
-    if res.method == "nlp":
-        out["solver_status"] = res.solver_status
-        out["starts"] = res.starts
-        out["warm_start_eps"] = res.warm_start_eps
     out["source"] = str(args.source)
     out["constraints"] = res.constraints.describe().splitlines()
     if args.out:

@@ -40,3 +40,25 @@ def table_of(M, k=K_SYN, *, n_s=4, n_c=1, n_g=1) -> AeroData:
 def exact():
     M = exact_model()
     return M, table_of(M)
+
+
+def section_pk_damping(U, M, K, rho, b, a, omegas, *, imag_min=0.0, iters=500):
+    """Real part of the least damped oscillatory root of a typical section at speed U by a
+    minimal p-k iteration on the closed-form Theodorsen forces (independent of msopt):
+    from each starting frequency in ``omegas`` (rad/s), iterate omega = Im p."""
+    from problems import typical_section as ts
+
+    worst = -np.inf
+    for w in omegas:
+        for _ in range(iters):
+            Q = ts.section_Q([w * b / U], a=a, b=b, gust=False)[0]
+            Kq = np.linalg.solve(M, K - 0.5 * rho * U**2 * Q)
+            A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Kq, np.zeros((2, 2))]])
+            ev = np.linalg.eigvals(A)
+            ev = ev[ev.imag > imag_min]
+            e = ev[np.argmin(abs(ev.imag - w))]
+            if abs(e.imag - w) < 1e-12:
+                break
+            w = e.imag
+        worst = max(worst, e.real)
+    return worst

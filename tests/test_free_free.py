@@ -8,6 +8,7 @@ closed-form Theodorsen forces).
 
 import numpy as np
 import pytest
+from conftest import section_pk_damping
 
 import problems
 from msopt import AeroData, Constraints, Problem, Structure
@@ -235,21 +236,8 @@ def test_free_plunging_section_flutter_is_body_freedom_and_matches_independent_p
     b, a = p.aero.b, ts.PARAMS["a"]
 
     def worst(U):  # the least damped oscillatory p-k root, each by its own k iteration
-        out = -np.inf
-        for w in (30.0, 45.0, 60.0, 80.0):
-            for _ in range(500):
-                Q = ts.section_Q([w * b / U], a=a, b=b, gust=False)[0]
-                A = np.block([[np.zeros((2, 2)), np.eye(2)],
-                              [-np.linalg.solve(st.M, K - 0.5 * p.rho * U**2 * Q),
-                               np.zeros((2, 2))]])
-                ev = np.linalg.eigvals(A)
-                ev = ev[ev.imag > 1.0]
-                e = ev[np.argmin(abs(ev.imag - w))]
-                if abs(e.imag - w) < 1e-12:
-                    break
-                w = e.imag
-            out = max(out, e.real)
-        return out
+        return section_pk_damping(U, st.M, K, p.rho, b, a, (30.0, 45.0, 60.0, 80.0),
+                                  imag_min=1.0)
 
     U = brentq(worst, f["speed"] * 0.9, f["speed"] * 1.1, xtol=1e-8)
     assert f["speed"] == pytest.approx(U, rel=2e-3)

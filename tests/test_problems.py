@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import section_pk_damping
 from scipy.optimize import brentq
 from thin_airfoil_vlm import vlm_Q_extrapolated
 
@@ -29,26 +30,8 @@ def test_theodorsen_and_sears_values():
 def _pk_flutter(problem, lo, hi):
     """Minimal p-k iteration on the closed-form table (independent of msopt)."""
     s, b, rho = problem.structure, problem.aero.b, problem.rho
-    a = ts.PARAMS["a"]
-
-    def damping(U):
-        worst = -np.inf
-        for w in (50.0, 100.0):
-            for _ in range(300):
-                Q = ts.section_Q([w * b / U], a=a, b=b, gust=False)[0]
-                Kq = np.linalg.solve(s.M, s.K - 0.5 * rho * U**2 * Q)
-                A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Kq, np.zeros((2, 2))]])
-                ev = np.linalg.eigvals(A)
-                ev = ev[ev.imag > 0]
-                e = ev[np.argmin(abs(ev.imag - w))]
-                if abs(e.imag - w) < 1e-12:
-                    break
-                w = e.imag
-            worst = max(worst, e.real)
-        return worst
-
-    U = brentq(damping, lo, hi, xtol=1e-8)
-    return U
+    return brentq(lambda U: section_pk_damping(U, s.M, s.K, rho, b, ts.PARAMS["a"],
+                                               (50.0, 100.0), iters=300), lo, hi, xtol=1e-8)
 
 
 def test_typical_section_flutter_matches_nasa_tp():

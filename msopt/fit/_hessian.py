@@ -117,6 +117,7 @@ class StructuredHessian(ca.Callback):
         n_r, n_c, m = self.n_r, self.n_c, self.m
         ti, tj = np.meshgrid(np.arange(n_r), np.arange(n_c), indexing="ij")
         ti, tj = ti.ravel(), tj.ravel()  # term t = i * n_c + j
+        self._ti, self._tj = ti, tj  # kept for values(), called every Ipopt iteration
         rows, cols = [], []
         # a-a
         for a in range(3):
@@ -245,8 +246,7 @@ class StructuredHessian(ca.Callback):
         v = (D[:, None, :] * E.T[None, :, :]).reshape(n_r * n_c, m)
         e = A.reshape(n_r * n_c, 3) @ self.Z.T + v @ self.Phi.T - self.y  # (T, L)
         u = np.einsum("tl,tl,lp->tp", self.w2, e, self.Phi).reshape(n_r, n_c, m)
-        ti, tj = np.meshgrid(np.arange(n_r), np.arange(n_c), indexing="ij")
-        ti, tj = ti.ravel(), tj.ravel()
+        ti, tj = self._ti, self._tj
         parts = []
         for a in range(3):
             for bb in range(a, 3):

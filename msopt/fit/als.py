@@ -131,26 +131,6 @@ class _Normal:
         return self._solve(G, h, stacked)
 
 
-def _solve_E(sys: TermSystem, D: np.ndarray) -> np.ndarray:
-    """Eq. 26-27 by the stacked least squares of each column (reference)."""
-    n_r, n_c, L, m = sys.Psi.shape
-    E = np.empty((m, n_c))
-    for j in range(n_c):
-        A = (sys.Psi[:, j] * D[:, None, :]).reshape(n_r * L, m)
-        E[:, j] = np.linalg.lstsq(A, sys.b[:, j].reshape(-1), rcond=None)[0]
-    return E
-
-
-def _solve_D(sys: TermSystem, E: np.ndarray) -> np.ndarray:
-    """Eq. 28-29 by the stacked least squares of each row (reference)."""
-    n_r, n_c, L, m = sys.Psi.shape
-    D = np.empty((n_r, m))
-    for i in range(n_r):
-        A = (sys.Psi[i] * E.T[:, None, :]).reshape(n_c * L, m)
-        D[i] = np.linalg.lstsq(A, sys.b[i].reshape(-1), rcond=None)[0]
-    return D
-
-
 def _rebalance(D: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fix the gauge ``D S, S^-1 E`` so that column p of D and row p of E have
     equal norms (the product, hence the error, is unchanged)."""

@@ -113,12 +113,10 @@ def term_mask(data: AeroData, terms=None, columns=None, rows=None) -> np.ndarray
     ValueError
         Indices out of range, or more than one way of selecting.
     """
-    given = sum(x is not None for x in (terms, columns, rows))
-    if given > 1:
-        raise ValueError("select terms with one of terms, columns or rows, not several")
+    _check_selection("term_mask", terms, columns, rows)
     n_r, n_c = data.n_rows, data.n_cols
     mask = np.zeros((n_r, n_c), dtype=bool)
-    if given == 0:
+    if terms is None and columns is None and rows is None:
         mask[:] = True
         return mask
     if terms is not None:

@@ -235,6 +235,9 @@ class FitResult(OptimizeResult):
             "n_lag_states": int(self.n_lag_states),
             "roots": [float(r) for r in self.roots],
             "root_activity": list(self.get("root_activity", [])),
+            "solver_status": self.get("solver_status"),  # NLP only, else None
+            "starts": self.get("starts"),
+            "warm_start_eps": self.get("warm_start_eps"),
             "extra_violations": {k: float(v) for k, v in self.get("extra_violations",
                                                                   {}).items()},
             "eps_total": float(self.eps_total),
