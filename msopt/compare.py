@@ -112,10 +112,9 @@ def _row(method, res, t):
 
 
 def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_max_iter, methods,
-                 check=None, baseline=None):
-    """All methods at one m (a task; module level so that it pickles)."""
-    from .fit import PreserveFlutter
-
+                 check=None, baseline=None, keep=()):
+    """All methods at one m (a task; module level so that it pickles); ``keep``: the
+    flutter points of ``nlp_preserve``."""
     rows = []
     fits = []
     roots = default_roots(data, m)
@@ -149,10 +148,9 @@ def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_ma
             fits.append(r)
         if "nlp_preserve" in methods:
             t = time.perf_counter()
-            keep = PreserveFlutter(check.structure, check.rho, check.velocities)
             r = fit_nlp(data, lags=m, constraints=constraints, weighting=weighting,
                         free_roots=True, starts=starts, seed=seed, settings=settings,
-                        extra=[keep])
+                        extra=list(keep))
             rows.append(_row("nlp_preserve", r, time.perf_counter() - t))
             fits.append(r)
     for row, fit in zip(rows, fits, strict=True):
@@ -278,13 +276,19 @@ def compare(
         raise ValueError("nlp_preserve and flutter_target need a flutter check (flutter=)")
     if flutter_target is not None and not flutter_target > 0:
         raise ValueError(f"flutter_target must be > 0 (percent), got {flutter_target}")
-    baseline = None
+    baseline, keep = None, ()
     if flutter is not None:
         from .flutter import pk_flutter
 
-        baseline = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities).first()
+        pk = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities)
+        baseline = pk.first()
         if baseline is None:
             raise ValueError("the flutter check has no p-k flutter point in its sweep")
+        if "nlp_preserve" in methods:  # the points to keep, from this one p-k run
+            from .fit import PreserveFlutter
+
+            keep = PreserveFlutter(flutter.structure, flutter.rho,
+                                   flutter.velocities).points_of(pk)
     settings = settings or NLPSettings()
     t0 = time.perf_counter()
     own = executor is None
@@ -293,7 +297,7 @@ def compare(
         executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
     try:
         args = (constraints, weighting, settings, starts, seed, als_max_iter, tuple(methods),
-                flutter, baseline)
+                flutter, baseline, tuple(keep))
         if isinstance(executor, SerialExecutor):  # one at a time, so progress shows each m
             futures = (executor.submit(_compare_one, data, m, *args) for m in lags)
         else:

@@ -391,6 +391,26 @@ class PreserveFlutter:
 
         res = pk_flutter(data, self.structure, self.rho, self.velocities,
                          interpolation=self.interpolation)
+        return self.points_of(res)
+
+    def points_of(self, res) -> list:
+        """The flutter points of a p-k result of this sweep (as :meth:`points`, without
+        running the p-k method again).
+
+        Parameters
+        ----------
+        res : msopt.flutter.FlutterResult
+            ``pk_flutter`` on the table with this structure, density and sweep.
+
+        Returns
+        -------
+        list of FlutterPoint
+
+        Raises
+        ------
+        ValueError
+            No flutter crossing in the sweep.
+        """
         if not res.flutter:
             v = np.asarray(self.velocities, dtype=float)
             raise ValueError(f"PreserveFlutter: no p-k flutter point between V = {v[0]:g} and "
