@@ -60,9 +60,9 @@ def bench_a():
         n = 200
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            fit_als(d, lags=m, max_iter=5, rtol=0.0)  # warm up
+            fit_als(d, lags=m, max_cycles=5, rtol=0.0)  # warm up
             t = time.perf_counter()
-            res = fit_als(d, lags=m, max_iter=n, rtol=0.0)
+            res = fit_als(d, lags=m, max_cycles=n, rtol=0.0)
             dt = (time.perf_counter() - t) / res.nit
         ref = paper[m]
         ratio = f"{ref / dt:9.0f}" if ref else f"{'-':>9}"

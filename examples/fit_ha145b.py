@@ -21,7 +21,7 @@ def main() -> None:
         roots = -np.geomspace(0.05, 1.0, m)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # plateaus: shown in message
-            ms = fit_als(p.aero, roots=roots, constraints=p.constraints, max_iter=5000)
+            ms = fit_als(p.aero, roots=roots, constraints=p.constraints, max_cycles=5000)
         rg = fit_roger(p.aero, roots=roots, constraints=p.constraints)
         print(f"{m:3d} {ms.n_lag_states:9d} {ms.eps_total:10.5f} {rg.n_lag_states:12d} "
               f"{rg.eps_total:11.5f}")

@@ -61,8 +61,8 @@ def fig1_fig2(out: Path):
             if m <= 4:
                 ro = fit_roger(d, roots=r, constraints=c06)
                 cases["Roger (ELS), kf=kg=0.6"].append((ro.n_lag_states, ro.eps_total))
-            a4 = fit_als(d, roots=r, constraints=c06, max_iter=2000)
-            a10 = fit_als(d, roots=r, constraints=c25, max_iter=2000)
+            a4 = fit_als(d, roots=r, constraints=c06, max_cycles=2000)
+            a10 = fit_als(d, roots=r, constraints=c25, max_cycles=2000)
             nl = fit_nlp(d, lags=m, constraints=c25, free_roots=True)
         cases["MS ALS, NKF=4 (kf=kg=0.6)"].append((m, a4.eps_total))
         cases["MS ALS, kf=kg=2.5"].append((m, a10.eps_total))
@@ -88,7 +88,7 @@ def fig1_fig2(out: Path):
     for m in (5, 8, 12, 20):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            res = fit_als(d, roots=-np.geomspace(0.1, 5.0, m), constraints=c25, max_iter=300,
+            res = fit_als(d, roots=-np.geomspace(0.1, 5.0, m), constraints=c25, max_cycles=300,
                           rtol=0.0)
         h = res.history
         rises = np.flatnonzero(np.diff(h) > 1e-10 * h[:-1])
@@ -155,7 +155,7 @@ def fig4_to_fig9(out: Path):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 f = fit_als(d, roots=-np.geomspace(0.1, 2.4, m), constraints=cons, weighting=W,
-                            max_iter=3000)
+                            max_cycles=3000)
             fits[f"{m}{name}"] = f
             ss = statespace_flutter(f, p.structure, rho=p.rho, velocities=v).first()
             e = compare_flutter(ss, base)

@@ -38,7 +38,7 @@ def main(ms=range(2, 11)) -> list[dict]:
                     warnings.simplefilter("ignore", RuntimeWarning)
                     if method == "als":
                         fit = fit_als(p.aero, roots=-np.geomspace(0.05, 1.0, m),
-                                      constraints=p.constraints, weighting=w, max_iter=3000)
+                                      constraints=p.constraints, weighting=w, max_cycles=3000)
                     else:
                         fit = fit_nlp(p.aero, lags=m, constraints=p.constraints,
                                       weighting=w, free_roots=True)

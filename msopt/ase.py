@@ -47,6 +47,7 @@ Sensors (Eq. 15-16): ``y = Psi xi``, ``Psi xi'`` or ``Psi xi''`` (the last throu
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,8 +164,9 @@ class ASEModel:
     A, B, C, D : ndarray
     state_labels, input_labels, output_labels : tuple of str
     flight : FlightCondition
-    n_s, n_lag, n_c, n_g : int
-        Structural modes, aerodynamic lag states, control surfaces, gusts.
+    n_s, n_lag_states, n_c, n_g : int
+        Structural modes, aerodynamic lag states, control surfaces, gusts
+        (``n_lag`` is the former name of ``n_lag_states``).
     fit : FitResult
         The approximation the model was built from.
     """
@@ -178,10 +180,17 @@ class ASEModel:
     output_labels: tuple
     flight: FlightCondition
     n_s: int
-    n_lag: int
+    n_lag_states: int
     n_c: int
     n_g: int
     fit: FitResult = field(repr=False)
+
+    @property
+    def n_lag(self) -> int:
+        """Former name of ``n_lag_states`` (deprecated)."""
+        warnings.warn("ASEModel.n_lag is deprecated: use n_lag_states", DeprecationWarning,
+                      stacklevel=2)
+        return self.n_lag_states
 
     @property
     def n_states(self) -> int:
@@ -431,7 +440,7 @@ def ase_model(
     )
     return ASEModel(A=A, B=B, C=C, D=Dmat, state_labels=tuple(states),
                     input_labels=tuple(inputs), output_labels=tuple(out_labels), flight=flight,
-                    n_s=n_s, n_lag=m, n_c=n_c, n_g=n_g, fit=fit)
+                    n_s=n_s, n_lag_states=m, n_c=n_c, n_g=n_g, fit=fit)
 
 
 def direct_response(Qfun, structure: Structure, flight: FlightCondition, omega, *, b: float,

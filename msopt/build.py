@@ -31,20 +31,10 @@ import numpy as np
 from ._version import __version__
 from .ase import Actuator, FlightCondition, Sensor, ase_model, closed_loop, direct_response
 from .constraints import Constraints, TermSpec
-from .fit import (
-    A2Bound,
-    FlutterPoint,
-    MatchAt,
-    NLPSettings,
-    PreserveFlutter,
-    SlopeAtZero,
-    fit_als,
-    fit_nlp,
-    fit_roger,
-)
 from .flutter import compare_flutter, pk_flutter, statespace_flutter
 from .io import load_problem
 from .problemfile import BuildSpec, ProblemFileError, load_spec, velocities_of
+from .spec import run_fit
 
 __all__ = ["BuildError", "BuildResult", "build", "default_problem_file", "spec_constraints"]
 
@@ -76,9 +66,13 @@ class BuildResult:
 
 def default_problem_file() -> Path:
     """The bundled default problem file (HA145B)."""
-    import problems
+    from .registry import problem_file
 
-    return Path(problems.__file__).with_name("ha145b.toml")
+    path = problem_file("ha145b")
+    if path is None:
+        raise BuildError("load", "the bundled problems are not installed (no 'ha145b' in the "
+                                 "msopt.problems entry points): install msopt with pip")
+    return path
 
 
 def _term_spec(row: dict) -> TermSpec:
@@ -128,38 +122,6 @@ def spec_constraints(spec: BuildSpec, default: Constraints | None) -> Constraint
     cols = {int(r["column"]): _term_spec(r) for r in cs.pop("columns", [])}
     terms = {(int(r["row"]), int(r["column"])): _term_spec(r) for r in cs.pop("terms", [])}
     return replace(c, **cs, columns=cols or c.columns, terms=terms or c.terms)
-
-
-def _extras(spec: BuildSpec, problem=None, rho=None, velocities=None):
-    out = []
-    pf = spec.fit.get("preserve_flutter", False)
-    if pf:
-        out.append(PreserveFlutter(problem.structure, rho, velocities,
-                                   first_only=pf == "first"))
-    for e in spec.fit.get("extra", []):
-        t = e.get("type")
-        sel = {k: e[k] for k in ("terms", "columns", "rows") if k in e}
-        if "terms" in sel:
-            sel["terms"] = [tuple(x) for x in sel["terms"]]
-        if t == "MatchAt":
-            val = None
-            if "value_real" in e or "value_imag" in e:
-                val = np.asarray(e.get("value_real", 0.0)) + 1j * np.asarray(e.get("value_imag",
-                                                                                     0.0))
-            out.append(MatchAt(k=e["k"], part=e.get("part", "both"), value=val, **sel))
-        elif t == "SlopeAtZero":
-            out.append(SlopeAtZero(**sel))
-        elif t == "A2Bound":
-            out.append(A2Bound(bound=e["bound"], **sel))
-        elif t == "FlutterPoint":
-            mode = np.asarray(e["mode_real"], dtype=float) + 1j * np.asarray(
-                e.get("mode_imag", np.zeros(len(e["mode_real"]))), dtype=float)
-            out.append(FlutterPoint(speed=e["speed"], frequency=e["frequency"], mode=mode,
-                                    rho=e.get("rho")))
-        else:
-            raise ProblemFileError(f"[[fit.extra]] type {t!r} is not a built-in "
-                                   f"(MatchAt, SlopeAtZero, A2Bound)")
-    return out
 
 
 def _weighting(spec: BuildSpec, problem, rho, checked):
@@ -360,40 +322,15 @@ def _build(spec, out, progress, outputs) -> BuildResult:
                     progress)
     weighting = _step("weights", lambda: _weighting(spec, problem, rho, checked), progress)
 
-    # 2. fit
-    f = spec.fit
-    method = f.get("method", "nlp")
-    roots = f.get("roots")
-    lags = None if roots is not None else f.get("lags", 6)
-
+    # 2. fit (msopt.spec.run_fit, as msopt fit and msopt compare)
     def do_fit():
-        if method == "roger":
-            return fit_roger(aero, roots=roots, lags=lags, constraints=cons, weighting=weighting)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            als = fit_als(aero, roots=roots, lags=lags, constraints=cons, weighting=weighting,
-                          max_iter=f.get("als_max_iter", 500))
-        if method == "als":
-            return als
-        free = f.get("free_roots", True)
-        settings = NLPSettings(**({"min_gap": f["min_gap"]} if "min_gap" in f else {}))
-        progress(f"fit: NLP, {'free' if free else 'fixed'} roots, "
-                 f"{f.get('starts', 1)} start(s)")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
-            # free roots from a number of lags start from roots that respect the gap
-            start = dict(lags=lags) if (free and roots is None) else dict(roots=als.roots)
-            res = fit_nlp(aero, **start, constraints=cons, weighting=weighting,
-                          free_roots=free, starts=f.get("starts", 1), seed=f.get("seed", 0),
-                          root_bounds=tuple(f["root_bounds"]) if "root_bounds" in f else None,
-                          extra=_extras(spec, problem, rho, velocities), settings=settings,
-                          warm_start=None if free else als,
-                          callback=lambda i, n, r: progress(
-                              f"fit: start {i + 1}/{n}: eps_t {r['eps_total']:.4g} "
-                              f"({r['status']})"))
+            res = run_fit(aero, spec.fit, constraints=cons, weighting=weighting,
+                          structure=problem.structure, rho=rho, velocities=velocities,
+                          progress=progress)
         for w in caught:
             progress(f"warning: {w.message}")
-        res["als_eps_total"] = als.eps_total
         return res
 
     t = time.perf_counter()
@@ -480,6 +417,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
         comparison = _step("compare", lambda: compare(
             aero, lags=c.get("lags", [2, 4, 6, 8]), constraints=cons, weighting=weighting,
             target=c.get("target"), methods=c.get("methods", default_methods), jobs=1,
+            fit=spec.fit,
             flutter=FlutterCheck(problem.structure, rho, velocities) if want else None,
             flutter_target=c.get("flutter_target"),
             callback=lambda i, n, rows: progress(f"compare: m = {rows[0]['m']} ({i}/{n})")),
@@ -501,7 +439,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
         "fit": fit.summary() | {"als_eps_total": fit.get("als_eps_total")},
         "model": {"reference_velocity": V_ref, "rho": rho,
                   "dynamic_pressure": 0.5 * rho * V_ref**2, "n_states": model.n_states,
-                  "n_lag_states": model.n_lag, "state_labels": list(model.state_labels),
+                  "n_lag_states": model.n_lag_states, "state_labels": list(model.state_labels),
                   "input_labels": list(model.input_labels),
                   "output_labels": list(model.output_labels),
                   "eigenvalues": [[float(e.real), float(e.imag)] for e in ev],

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .spec import SWEPT, FitSpec, add_fit_arguments, given_args
+
 __all__ = ["main"]
 
 
@@ -71,15 +73,6 @@ def _parser() -> argparse.ArgumentParser:
                         help="accept a first k <= this value as the k = 0 point (e.g. 1e-5 "
                              "for Nastran's 1e-6)")
     common.add_argument("--a2-zero", action="store_true", help="A2 = 0 on every term")
-    common.add_argument("--max-cycles", type=int,
-                        help="ALS cycle cap (D -> E -> D cycles; default 500, and 300 for "
-                             "the NLP's ALS warm start)")
-    common.add_argument("--max-iter", type=int,
-                        help="NLP: Ipopt iteration cap per start (default 3000)")
-    common.add_argument("--starts", type=int, default=1,
-                        help="free-root NLP: number of starts (default 1)")
-    common.add_argument("--seed", type=int, default=0,
-                        help="free-root NLP: seed of the random starts (default 0)")
     common.add_argument("--k", type=_floats,
                         help=".op4 only: comma-separated reduced frequencies")
     common.add_argument("--b", type=float, help=".op4 only: reference semichord")
@@ -91,24 +84,11 @@ def _parser() -> argparse.ArgumentParser:
         description=(
             "Fit a rational approximation to a table. SOURCE is a bundled problem name "
             "(see 'msopt problems'), an .npz table, or a Nastran .op4 file (then --k and --b "
-            "are required). --lags N picks N roots -k_max * geomspace(0.05, 1, N)."
+            "are required). --n-roots M (or --lags M) picks M roots "
+            "-k_max * geomspace(0.05, 1, M). The defaults are those of a problem file's [fit]."
         ),
     )
-    f.add_argument("--method", choices=("als", "roger", "nlp"), default="als",
-                   help="als: minimum-state alternating least squares (default); "
-                        "roger: Roger's form (m * min(n_rows, n_cols) lag states); "
-                        "nlp: joint CasADi/Ipopt fit warm-started by ALS")
-    g = f.add_mutually_exclusive_group()
-    g.add_argument("--lags", type=int, help="number of roots (default 4)")
-    g.add_argument("--roots", type=_floats,
-                   help="comma-separated negative roots; write --roots=-0.1,-0.5 (with =)")
-    f.add_argument("--free-roots", action="store_true",
-                   help="nlp: optimize the roots within [-2 k_max, -0.01 k_min]")
-    f.add_argument("--preserve-flutter", nargs="?", const="all", choices=("all", "first"),
-                   help="nlp: constrain the fit to reproduce the p-k flutter points of the "
-                        "problem's sweep (all crossings, or the first), at its density")
-    f.add_argument("--rtol", type=float,
-                   help="als: relative-improvement tolerance of the cycles (default 1e-7)")
+    add_fit_arguments(f.add_argument_group("fit options (the [fit] keys of a problem file)"))
     f.add_argument("--out", help="write the fit to this file (exactly this name; in an "
                                   "existing directory: DIR/fit.npz)")
 
@@ -130,6 +110,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma-separated subset of roger,als,nlp_fixed,nlp_free,"
                         "nlp_preserve (the last: free roots keeping the p-k flutter points; "
                         "needs --flutter)")
+    add_fit_arguments(c.add_argument_group("solver settings of the fits"), skip=SWEPT)
     c.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
     c.add_argument("--quiet", action="store_true", help="no progress output on stderr")
     fl = sub.add_parser(
@@ -145,8 +126,9 @@ def _parser() -> argparse.ArgumentParser:
     fl.add_argument("source", help="bundled problem name, .npz or .op4 file")
     fl.add_argument("--method", choices=("pk", "statespace"), default="pk")
     fl.add_argument("--model", help="statespace: a fit written by 'msopt fit --out'")
-    fl.add_argument("--lags", type=int, default=6,
-                    help="statespace without --model: roots of the NLP fit (default 6)")
+    fl.add_argument("--lags", "--n-roots", type=int, dest="fit_n_roots",
+                    help="statespace without --model: roots of the free-root NLP fit "
+                         "(default: [fit] n_roots, 6)")
     fl.add_argument("--velocities", type=_linspace,
                     help="V1:V2:N (default: the problem's velocities)")
     fl.add_argument("--rho", type=float, help="air density (default: the problem's)")
@@ -229,62 +211,41 @@ def _weighting(args, problem):
 
 
 def _cmd_problems(args) -> int:
-    import problems
+    from . import registry
 
-    for name in problems.available():
-        print(f"{name:20s} {problems.describe(name)}")
+    for name in registry.names():
+        print(f"{name:20s} {registry.describe(name)}")
     return 0
 
 
+def _fit_spec(args, base: FitSpec | None = None) -> FitSpec:
+    """The FitSpec of the command line; its errors name the flags."""
+    try:
+        return FitSpec.from_args(args, base)
+    except ValueError as exc:
+        raise ValueError(_flags(str(exc))) from None
+
+
+def _flags(msg: str) -> str:
+    """A FitSpec message in terms of command-line flags (``fit max_iter`` ->
+    ``--max-iter``, ``method 'als'`` -> ``--method als``)."""
+    import re
+
+    msg = re.sub(r"\bfit (\w+)", lambda m: "--" + m.group(1).replace("_", "-"), msg)
+    msg = re.sub(r"--(\S+) = ", r"--\1 ", msg)
+    return re.sub(r"applies to method (\w+)", r"applies to --method \1", msg)
+
+
 def _cmd_fit(args) -> int:
-    from .fit import fit_als, fit_nlp, fit_roger
+    from .spec import run_fit
 
     problem = _load(args)
     cons = _constraints(args, problem)
-    roots = args.roots
-    lags = args.lags if args.lags is not None or roots is not None else 4
-    if roots is not None:
-        lags = None
-    if args.method != "nlp" and (args.free_roots or args.starts != 1):
-        raise ValueError("--free-roots and --starts apply to --method nlp only")
-    extra = []
-    if args.preserve_flutter:
-        if args.method != "nlp":
-            raise ValueError("--preserve-flutter needs --method nlp (flutter points are NLP "
-                             "constraints)")
-        if problem.structure is None or problem.rho is None or problem.velocities is None:
-            raise ValueError("--preserve-flutter needs a problem with structure, density and "
-                             "a velocity sweep")
-        from .fit import PreserveFlutter
-
-        extra.append(PreserveFlutter(problem.structure, problem.rho, problem.velocities,
-                                     first_only=args.preserve_flutter == "first"))
-    if args.method != "nlp" and args.max_iter is not None:
-        raise ValueError("--max-iter is the Ipopt iteration cap of --method nlp; the ALS "
-                         "cycle cap is --max-cycles")
-    if args.method != "als" and args.rtol is not None:
-        raise ValueError("--rtol applies to --method als (the NLP stops on Ipopt's tol)")
-    if args.method == "roger" and args.max_cycles is not None:
-        raise ValueError("--max-cycles applies to --method als and nlp (its warm start)")
+    spec = _fit_spec(args)
     weighting = _weighting(args, problem)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        if args.method == "als":
-            res = fit_als(
-                problem.aero, roots=roots, lags=lags, constraints=cons,
-                weighting=weighting, max_iter=args.max_cycles or 500,
-                rtol=1e-7 if args.rtol is None else args.rtol,
-            )
-        elif args.method == "roger":
-            res = fit_roger(
-                problem.aero, roots=roots, lags=lags, constraints=cons, weighting=weighting
-            )
-        else:
-            res = fit_nlp(
-                problem.aero, roots=roots, lags=lags, constraints=cons,
-                weighting=weighting, free_roots=args.free_roots, starts=args.starts,
-                seed=args.seed, settings=_nlp_settings(args), extra=extra,
-            )
+        res = run_fit(problem, spec, constraints=cons, weighting=weighting)
     for w in caught:
         print(f"msopt: warning: {w.message}", file=sys.stderr)
     out = res.summary()
@@ -341,8 +302,7 @@ def _cmd_compare(args) -> int:
     show = _progress(args.quiet, "msopt compare")
     res = compare(
         problem.aero, lags=args.lags, constraints=cons, weighting=_weighting(args, problem),
-        target=args.target, methods=methods, starts=args.starts, seed=args.seed,
-        als_max_iter=args.max_cycles or 500, jobs=args.jobs, settings=_nlp_settings(args),
+        target=args.target, methods=methods, fit=given_args(args), jobs=args.jobs,
         callback=lambda i, n, rows: show(
             f"m = {rows[0]['m']} done ({i}/{n}): " + ", ".join(
                 f"{r['method']} {r['eps_total']:.4g}" for r in rows)),
@@ -391,8 +351,9 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_flutter(args) -> int:
-    from .fit import FitResult, fit_nlp
+    from .fit import FitResult
     from .flutter import pk_flutter, statespace_flutter
+    from .spec import run_fit
 
     problem = _load(args)
     rho = args.rho if args.rho is not None else problem.rho
@@ -412,9 +373,11 @@ def _cmd_flutter(args) -> int:
     units = problem.aero.units
     show = _progress(args.quiet, "msopt flutter")
     extra = {}
+    if args.model and args.fit_n_roots is not None:
+        raise ValueError("--lags applies without --model (the roots of the fit made then)")
     if args.method == "pk":
-        if args.model:
-            raise ValueError("--model applies to --method statespace")
+        if args.model or args.fit_n_roots is not None:
+            raise ValueError("--model and --lags apply to --method statespace")
         res = pk_flutter(problem.aero, problem.structure, rho, v, units=units)
     else:
         if args.model:
@@ -423,11 +386,12 @@ def _cmd_flutter(args) -> int:
                 raise ValueError(f"{args.model}: fit has n_s = {fit.data.n_s}, the source "
                                  f"{problem.aero.n_s}")
         else:
-            show(f"fit: free-root NLP with {args.lags} lags (give --model to use a saved fit)")
+            spec = _fit_spec(args, FitSpec(method="nlp", free_roots=True))
+            show(f"fit: free-root NLP with {spec.roots_or_count['lags']} roots (give --model "
+                 f"to use a saved fit)")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                fit = fit_nlp(problem.aero, lags=args.lags, constraints=problem.constraints,
-                              free_roots=True)
+                fit = run_fit(problem, spec)
             show(f"fit: eps_t {fit.eps_total:.5g} ({fit.solver_status})")
         res = statespace_flutter(fit, problem.structure, rho=rho, velocities=v, units=units,
                                  callback=lambda i, n: show(f"state space: speed {i}/{n}")
@@ -468,18 +432,6 @@ def _cmd_flutter(args) -> int:
         print(f"divergence  V = {d['speed']:.6g}  q = {d['dynamic_pressure']:.6g}  "
               f"({kinds.get(d['kind'], d['kind'])})")
     return 0
-
-
-def _nlp_settings(args):
-    """NLPSettings from the command line (--max-cycles: the cycles of the ALS warm start)."""
-    from .fit import NLPSettings
-
-    kw = {}
-    if args.max_cycles is not None:
-        kw["warm_start_iter"] = args.max_cycles
-    if args.max_iter is not None:
-        kw["max_iter"] = args.max_iter
-    return NLPSettings(**kw)
 
 
 def _progress_end(quiet: bool):

@@ -26,12 +26,13 @@ import time
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 from .aero import AeroData
-from .fit import NLPSettings, default_roots, fit_als, fit_nlp, fit_roger
+from .fit import default_roots
+from .spec import SWEPT, FitSpec, run_fit, spec_for
 
 __all__ = ["METHODS", "ComparisonResult", "FlutterCheck", "compare", "SerialExecutor"]
 
@@ -111,52 +112,46 @@ def _row(method, res, t):
     }
 
 
-def _compare_one(data, m, constraints, weighting, settings, starts, seed, als_max_iter, methods,
-                 check=None, baseline=None, keep=()):
-    """All methods at one m (a task; module level so that it pickles); ``keep``: the
-    flutter points of ``nlp_preserve``."""
+def _compare_one(data, m, constraints, weighting, fit, methods, check=None, baseline=None,
+                 keep=()):
+    """All methods at one m (a task; module level so that it pickles); ``fit``: the
+    solver settings by FitSpec field name; ``keep``: the flutter points of
+    ``nlp_preserve``."""
     rows = []
     fits = []
-    roots = default_roots(data, m)
+    roots = tuple(float(r) for r in default_roots(data, m))
+    common = {"constraints": constraints, "weighting": weighting}
+
+    def run(name, spec, als=None):
+        t = time.perf_counter()
+        r = run_fit(data, spec, **common, als=als)
+        rows.append(_row(name, r, time.perf_counter() - t))
+        fits.append(r)
+        return r
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # non-convergence is in the rows
         if "roger" in methods:
-            t = time.perf_counter()
-            r = fit_roger(data, roots=roots, constraints=constraints, weighting=weighting)
-            rows.append(_row("roger", r, time.perf_counter() - t))
-            fits.append(r)
+            run("roger", spec_for(fit, "roger", roots=roots))
         als = None
-        if "als" in methods or "nlp_fixed" in methods:
+        if any(mth in methods for mth in ("als", "nlp_fixed", "nlp_free", "nlp_preserve")):
             t = time.perf_counter()
-            als = fit_als(data, roots=roots, constraints=constraints, weighting=weighting,
-                          max_iter=als_max_iter)
-            t_als = time.perf_counter() - t
+            als = run_fit(data, spec_for(fit, "als", roots=roots), **common)
             if "als" in methods:
-                rows.append(_row("als", als, t_als))
+                rows.append(_row("als", als, time.perf_counter() - t))
                 fits.append(als)
+        free = spec_for(fit, "nlp", n_roots=m, free_roots=True)
         if "nlp_fixed" in methods:
-            t = time.perf_counter()
-            r = fit_nlp(data, roots=als.roots, constraints=constraints, weighting=weighting,
-                        settings=settings, warm_start=als)
-            rows.append(_row("nlp_fixed", r, time.perf_counter() - t))
-            fits.append(r)
+            run("nlp_fixed", spec_for(fit, "nlp", roots=tuple(als.roots), free_roots=False,
+                                      starts=1, root_bounds=None), als)
         if "nlp_free" in methods:
-            t = time.perf_counter()
-            r = fit_nlp(data, lags=m, constraints=constraints, weighting=weighting,
-                        free_roots=True, starts=starts, seed=seed, settings=settings)
-            rows.append(_row("nlp_free", r, time.perf_counter() - t))
-            fits.append(r)
+            run("nlp_free", free, als)
         if "nlp_preserve" in methods:
-            t = time.perf_counter()
-            r = fit_nlp(data, lags=m, constraints=constraints, weighting=weighting,
-                        free_roots=True, starts=starts, seed=seed, settings=settings,
-                        extra=list(keep))
-            rows.append(_row("nlp_preserve", r, time.perf_counter() - t))
-            fits.append(r)
-    for row, fit in zip(rows, fits, strict=True):
+            run("nlp_preserve", replace(free, extra=tuple(keep)), als)
+    for row, f in zip(rows, fits, strict=True):
         row["m"] = int(m)
         if check is not None:
-            row.update(_flutter_errors(fit, check, baseline))
+            row.update(_flutter_errors(f, check, baseline))
     return rows
 
 
@@ -212,10 +207,7 @@ def compare(
     weighting="normalized",
     target: float | None = None,
     methods: Sequence[str] | None = None,
-    settings: NLPSettings | None = None,
-    starts: int = 1,
-    seed: int = 0,
-    als_max_iter: int = 500,
+    fit: FitSpec | None = None,
     executor=None,
     jobs: int | None = None,
     callback=None,
@@ -236,12 +228,14 @@ def compare(
     methods : sequence of str, optional
         Any of :data:`METHODS`; default all of them (``nlp_preserve`` only with a flutter
         check).
-    settings : NLPSettings, optional
-        Settings of both NLP fits (``max_iter`` is their Ipopt iteration cap).
-    starts, seed
-        Multi-start of the free-root NLP.
-    als_max_iter : int
-        ALS cycle cap.
+    fit : FitSpec or mapping, optional
+        The solver settings of every fit: a :class:`~msopt.spec.FitSpec` (e.g. a
+        problem file's ``[fit]``), or a mapping of its field names to values, which may
+        mix the options of several methods (``{"max_cycles": 200, "rtol": 1e-6,
+        "max_iter": 500}``); each fit takes those that apply to its method. The fields
+        the sweep sets (:data:`msopt.spec.SWEPT`: method, roots, their number,
+        ``free_roots``, ``preserve_flutter``, ``extra``) are not taken. Default: the
+        FitSpec defaults.
     executor : concurrent.futures.Executor-like, optional
         Where the tasks (one per m) run; default a process pool of ``jobs`` workers
         (``jobs=1``: in this process).
@@ -289,15 +283,17 @@ def compare(
 
             keep = PreserveFlutter(flutter.structure, flutter.rho,
                                    flutter.velocities).points_of(pk)
-    settings = settings or NLPSettings()
+    if isinstance(fit, FitSpec):
+        fit = {f.name: getattr(fit, f.name) for f in fields(fit)}
+    fit = {k: v for k, v in (fit or {}).items() if k not in SWEPT}
+    spec_for(fit, "nlp")  # bad names or values fail here, before any work
     t0 = time.perf_counter()
     own = executor is None
     if own:
         n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(lags))
         executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
     try:
-        args = (constraints, weighting, settings, starts, seed, als_max_iter, tuple(methods),
-                flutter, baseline, tuple(keep))
+        args = (constraints, weighting, fit, tuple(methods), flutter, baseline, tuple(keep))
         if isinstance(executor, SerialExecutor):  # one at a time, so progress shows each m
             futures = (executor.submit(_compare_one, data, m, *args) for m in lags)
         else:

@@ -352,7 +352,8 @@ def load_problem(
     Parameters
     ----------
     source : str or path-like
-        A name listed by :func:`problems.available`, or a file path.
+        A registered problem name (:func:`msopt.registry.names`: the bundled ones and
+        any a package registers), or a file path.
     k, b : required for ``.op4`` files (see :func:`read_op4`); not allowed otherwise.
     mach, rho, n_c, n_g, units : optional, ``.op4`` files only.
 
@@ -362,7 +363,7 @@ def load_problem(
         Unknown name, unknown file type, options that do not apply, or the
         reader's errors.
     """
-    import problems
+    from . import registry
 
     s = str(source)
     op4_opts = {
@@ -379,11 +380,12 @@ def load_problem(
         return read_op4(s, k=k, b=b, **op4_opts)
     if given:
         raise ValueError(f"{s}: option(s) {given} apply only to .op4 files")
-    if s in problems.available():
-        return problems.load(s)
+    known = registry.names()
+    if s in known:
+        return registry.load(s)
     if suffix == ".npz":
         return read_npz(s)
     raise ValueError(
-        f"{s!r} is neither a bundled problem ({', '.join(problems.available())}) nor an "
+        f"{s!r} is neither a bundled problem ({', '.join(known)}) nor an "
         f".npz or .op4 file"
     )

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .spec import FitSpec
+
 __all__ = ["BuildSpec", "load_spec", "parse_spec", "ProblemFileError"]
 
 
@@ -36,11 +38,8 @@ SCHEMA = {
     },
     "weighting": {"method": (str,), "velocity": NUM, "gust_points": (list,),
                   "min_gain": NUM, "scale_length": NUM, "floor": NUM},
-    "fit": {
-        "method": (str,), "lags": (int,), "roots": (list,), "free_roots": (bool,),
-        "starts": (int,), "seed": (int,), "als_max_iter": (int,), "root_bounds": (list,),
-        "min_gap": NUM, "extra": (list,), "preserve_flutter": (bool, str),
-    },
+    # the [fit] keys and their types come from the FitSpec dataclass
+    "fit": {**FitSpec.toml_schema(), "extra": (list,)},
     "sensors": (list,),
     "actuators": (list,),
     "control": {"gains": (list,)},
@@ -132,7 +131,7 @@ class BuildSpec:
     flight: dict = field(default_factory=dict)
     constraints: dict = field(default_factory=dict)
     weighting: dict = field(default_factory=dict)
-    fit: dict = field(default_factory=dict)
+    fit: FitSpec = field(default_factory=FitSpec)
     sensors: list = field(default_factory=list)
     actuators: list = field(default_factory=list)
     control: dict = field(default_factory=dict)
@@ -177,15 +176,19 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
         _check(text, obj, SCHEMA)
     except ProblemFileError as exc:
         raise ProblemFileError(f"{name}: {exc}") from None
+    fit_table = obj.pop("fit", {})
     spec = BuildSpec(base_dir=Path(base_dir), text=text,
                      **{k: obj[k] for k in obj if k != "title"}, title=obj.get("title", ""))
     if "source" not in spec.data:
         raise ProblemFileError(f"{name}: [data] needs 'source' (a bundled problem name or a "
                                f".npz / .op4 path)")
-    fm = spec.fit.get("method", "nlp")
-    if fm not in ("als", "nlp", "roger"):
-        raise ProblemFileError(f"{name}: {_where(text, ('fit', 'method'))} must be 'als', "
-                               f"'nlp' or 'roger', got {fm!r}")
+    extra = _extras(text, name, fit_table.get("extra", []))
+    try:
+        spec.fit = FitSpec.from_table(fit_table, extra=extra)
+    except ValueError as exc:
+        key = next((k for k in fit_table if f"fit {k}" in str(exc)), None)
+        where = _where(text, ("fit", key)) if key else "[fit]"
+        raise ProblemFileError(f"{name}: {where}: {exc}") from None
     wm = spec.weighting.get("method", "normalized")
     if wm not in ("none", "normalized", "physical"):
         raise ProblemFileError(f"{name}: {_where(text, ('weighting', 'method'))} must be "
@@ -197,35 +200,6 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
         if m not in ("pk", "statespace"):
             raise ProblemFileError(f"{name}: {_where(text, ('flutter', 'methods'))}: unknown "
                                    f"method {m!r} (pk, statespace)")
-    sel = {"terms", "columns", "rows"}
-    allowed = {"MatchAt": {"k", "part", "value_real", "value_imag"} | sel,
-               "SlopeAtZero": sel, "A2Bound": {"bound"} | sel,
-               "FlutterPoint": {"speed", "frequency", "mode_real", "mode_imag", "rho"}}
-    required = {"MatchAt": {"k"}, "A2Bound": {"bound"},
-                "FlutterPoint": {"speed", "frequency", "mode_real"}}
-    for i, e in enumerate(spec.fit.get("extra", [])):
-        t = e.get("type")
-        where = _where(text, ("fit", "extra", i, "type"))
-        if t not in allowed:
-            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: type {t!r} is not a "
-                                   f"built-in ({', '.join(allowed)})")
-        bad = sorted(set(e) - allowed[t] - {"type"})
-        if bad:
-            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: key(s) {bad} do not apply "
-                                   f"to {t}; allowed: {sorted(allowed[t])}")
-        missing = sorted(required.get(t, set()) - set(e))
-        if missing:
-            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: {t} needs {missing}")
-    pf = spec.fit.get("preserve_flutter", False)
-    if isinstance(pf, str) and pf not in ("all", "first"):
-        raise ProblemFileError(f"{name}: {_where(text, ('fit', 'preserve_flutter'))} must be "
-                               f"true, false, 'all' or 'first', got {pf!r}")
-    if pf and fm != "nlp":
-        raise ProblemFileError(f"{name}: {_where(text, ('fit', 'preserve_flutter'))} needs "
-                               f"[fit] method = 'nlp' (flutter points are NLP constraints)")
-    if "lags" in spec.fit and "roots" in spec.fit:
-        raise ProblemFileError(f"{name}: [fit] give lags or roots, not both "
-                               f"({_where(text, ('fit', 'roots'))})")
     v = spec.flight.get("velocities")
     if isinstance(v, dict):
         extra = set(v) - {"start", "stop", "num"}
@@ -233,6 +207,56 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
             raise ProblemFileError(f"{name}: {_where(text, ('flight', 'velocities'))} must be "
                                    f"an array or {{start, stop, num}}")
     return spec
+
+
+_SEL = {"terms", "columns", "rows"}
+_EXTRA_KEYS = {"MatchAt": {"k", "part", "value_real", "value_imag"} | _SEL,
+               "SlopeAtZero": _SEL, "A2Bound": {"bound"} | _SEL,
+               "FlutterPoint": {"speed", "frequency", "mode_real", "mode_imag", "rho"}}
+_EXTRA_REQUIRED = {"MatchAt": {"k"}, "A2Bound": {"bound"},
+                   "FlutterPoint": {"speed", "frequency", "mode_real"}}
+
+
+def _extras(text: str, name: str, rows: list) -> tuple:
+    """The constraint objects of the ``[[fit.extra]]`` rows (built, so checked, here)."""
+    from .fit import A2Bound, FlutterPoint, MatchAt, SlopeAtZero
+
+    out = []
+    for i, e in enumerate(rows):
+        t = e.get("type")
+        where = _where(text, ("fit", "extra", i, "type"))
+        if t not in _EXTRA_KEYS:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: type {t!r} is not a "
+                                   f"built-in ({', '.join(_EXTRA_KEYS)})")
+        bad = sorted(set(e) - _EXTRA_KEYS[t] - {"type"})
+        if bad:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: key(s) {bad} do not apply "
+                                   f"to {t}; allowed: {sorted(_EXTRA_KEYS[t])}")
+        missing = sorted(_EXTRA_REQUIRED.get(t, set()) - set(e))
+        if missing:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: {t} needs {missing}")
+        sel = {k: e[k] for k in _SEL if k in e}
+        if "terms" in sel:
+            sel["terms"] = [tuple(x) for x in sel["terms"]]
+        try:
+            if t == "MatchAt":
+                val = None
+                if "value_real" in e or "value_imag" in e:
+                    val = (np.asarray(e.get("value_real", 0.0))
+                           + 1j * np.asarray(e.get("value_imag", 0.0)))
+                out.append(MatchAt(k=e["k"], part=e.get("part", "both"), value=val, **sel))
+            elif t == "SlopeAtZero":
+                out.append(SlopeAtZero(**sel))
+            elif t == "A2Bound":
+                out.append(A2Bound(bound=e["bound"], **sel))
+            else:
+                mode = np.asarray(e["mode_real"], dtype=float) + 1j * np.asarray(
+                    e.get("mode_imag", np.zeros(len(e["mode_real"]))), dtype=float)
+                out.append(FlutterPoint(speed=e["speed"], frequency=e["frequency"], mode=mode,
+                                        rho=e.get("rho")))
+        except (ValueError, TypeError) as exc:
+            raise ProblemFileError(f"{name}: [[fit.extra]] {where}: {exc}") from None
+    return tuple(out)
 
 
 def load_spec(path: str | os.PathLike) -> BuildSpec:

@@ -47,7 +47,7 @@ def test_recovers_exact_minimum_state_table(exact, constraints, weighting):
     every imposed constraint holds to 1e-10."""
     M, d = exact
     res = fit_als(d, roots=M["R"], constraints=constraints, weighting=weighting,
-                  max_iter=5000, rtol=0.0)
+                  max_cycles=5000, rtol=0.0)
     assert res.success
     assert res.eps_total < 1e-8
     np.testing.assert_allclose(res.evaluate([0.3, 3.0]),
@@ -76,7 +76,7 @@ def test_constraints_hold_on_noisy_data(constraints):
     d = table_of(M)
     rng = np.random.default_rng(7)
     noisy = d.replace(Q=d.Q + 0.3 * (rng.normal(size=d.Q.shape) + 1j * rng.normal(size=d.Q.shape)))
-    res = fit_als(noisy, roots=[-0.1, -0.5], constraints=constraints, max_iter=3000, rtol=1e-7)
+    res = fit_als(noisy, roots=[-0.1, -0.5], constraints=constraints, max_cycles=3000, rtol=1e-7)
     assert res.eps_total > 0.1  # the constraints are active: no exact fit
     assert_constraints_hold(res, 1e-10)
     # A2 = 0 where imposed, and the gust column by default
@@ -88,9 +88,9 @@ def test_mode_scaling_invariance_normalized():
     normalized eps_t unchanged (HA145B: every peak |Q_ij| exceeds 1)."""
     p = problems.load("ha145b")
     roots = -np.geomspace(0.05, 1.0, 4)
-    a = fit_als(p.aero, roots=roots, constraints=p.constraints, rtol=1e-13, max_iter=20000)
+    a = fit_als(p.aero, roots=roots, constraints=p.constraints, rtol=1e-13, max_cycles=20000)
     b = fit_als(p.aero.scaled_mode(3, 2.0), roots=roots, constraints=p.constraints,
-                rtol=1e-13, max_iter=20000)
+                rtol=1e-13, max_cycles=20000)
     assert abs(a.eps_total - b.eps_total) < 1e-8
     # the approximation transforms like the data
     s = np.ones(10)
@@ -99,12 +99,12 @@ def test_mode_scaling_invariance_normalized():
                                rtol=1e-6, atol=1e-6 * abs(p.aero.Q).max())
 
 
-@pytest.mark.filterwarnings("ignore:max_iter")
+@pytest.mark.filterwarnings("ignore:max_cycles")
 @pytest.mark.parametrize("name, m", [("typical_section", 3), ("typical_section_flap", 4),
                                      ("ha145b", 6)])
 def test_als_never_increases_eps(name, m):
     p = problems.load(name)
-    res = fit_als(p.aero, lags=m, constraints=p.constraints, max_iter=1500, rtol=0.0)
+    res = fit_als(p.aero, lags=m, constraints=p.constraints, max_cycles=1500, rtol=0.0)
     h = res.history
     assert h.size > 5
     assert np.all(np.diff(h) <= 1e-12 * h[:-1])
@@ -136,8 +136,8 @@ def test_ha145b_six_roots_between_four_roots_and_roger():
     c = Constraints(k0_tol=1e-5, kf=1.0, kg=1.0)
     r6 = -np.geomspace(0.05, 1.0, 6)
     # the paper's initial D (the default start gives 0.204787 and 0.150466, nearby minima)
-    m6 = fit_als(p.aero, roots=r6, constraints=c, max_iter=20000, rtol=0.0, D0=default_D(10, 6))
-    m4 = fit_als(p.aero, roots=-np.geomspace(0.05, 1.0, 4), constraints=c, max_iter=20000,
+    m6 = fit_als(p.aero, roots=r6, constraints=c, max_cycles=20000, rtol=0.0, D0=default_D(10, 6))
+    m4 = fit_als(p.aero, roots=-np.geomspace(0.05, 1.0, 4), constraints=c, max_cycles=20000,
                  rtol=0.0, D0=default_D(10, 4))
     rog = fit_roger(p.aero, roots=r6, constraints=c)
     print(f"HA145B eps_t: MS m=4 {m4.eps_total:.6f}, MS m=6 {m6.eps_total:.6f}, "
@@ -162,10 +162,10 @@ def test_warm_start_extends_D():
     """The paper's m -> m + 3 procedure: a previous D extended with default columns."""
     p = problems.load("ha145b")
     r3 = -np.geomspace(0.05, 1.0, 3)
-    first = fit_als(p.aero, roots=r3, constraints=p.constraints, max_iter=2000, rtol=1e-9)
+    first = fit_als(p.aero, roots=r3, constraints=p.constraints, max_cycles=2000, rtol=1e-9)
     r6 = np.r_[r3, -0.07, -0.2, -0.6]
-    warm = fit_als(p.aero, roots=r6, D0=first.D, constraints=p.constraints, max_iter=1)
-    cold = fit_als(p.aero, roots=r6, constraints=p.constraints, max_iter=1)
+    warm = fit_als(p.aero, roots=r6, D0=first.D, constraints=p.constraints, max_cycles=1)
+    cold = fit_als(p.aero, roots=r6, constraints=p.constraints, max_cycles=1)
     # one cycle from the warm start is already below the 3-root optimum and the cold start
     assert warm.history[0] < first.eps_total < cold.history[0]
     with pytest.raises(ValueError, match=r"D0 must have shape \(10, m0\) with m0 <= m = 6"):
@@ -192,16 +192,16 @@ def test_roots_or_lags_exactly_one():
     d = table_of(exact_model())
     with pytest.raises(ValueError, match="exactly one of roots"):
         fit_als(d, roots=[-0.1], lags=1)
-    res = fit_als(d, lags=3, max_iter=5000, rtol=1e-6)
+    res = fit_als(d, lags=3, max_cycles=5000, rtol=1e-6)
     # default rule: -k_max * geomspace(0.05, 1, n), sorted nearest zero first
     np.testing.assert_allclose(res.roots, [-0.1, -2.0 * np.sqrt(0.05), -2.0])
 
 
 def test_cycle_cap_is_a_normal_stop_that_says_why():
     p = problems.load("ha145b")
-    res = fit_als(p.aero, lags=6, constraints=p.constraints, max_iter=3)
+    res = fit_als(p.aero, lags=6, constraints=p.constraints, max_cycles=3)
     assert res.success and res.status == "cycle cap" and res.nit == 3
-    assert "stopped at the cycle cap max_iter = 3" in res.message
+    assert "stopped at the cycle cap max_cycles = 3" in res.message
     assert "still improving by" in res.message and "fit_nlp" in res.message
-    full = fit_als(p.aero, lags=6, constraints=p.constraints, max_iter=20000, rtol=1e-7)
+    full = fit_als(p.aero, lags=6, constraints=p.constraints, max_cycles=20000, rtol=1e-7)
     assert full.status == "converged" and full.eps_total < res.eps_total

@@ -46,7 +46,7 @@ def test_frequency_response_identity(name, method):
     """Realization response = response built directly from Q~(i omega b/V), to round-off."""
     p = problems.load(name)
     d = p.aero
-    fit = (fit_als(d, lags=4, constraints=p.constraints, max_iter=2000, rtol=1e-6)
+    fit = (fit_als(d, lags=4, constraints=p.constraints, max_cycles=2000, rtol=1e-6)
            if method == "als" else fit_roger(d, lags=3, constraints=p.constraints))
     fl = FlightCondition(p.rho, float(np.median(p.velocities)))
     sens = [Sensor("acc", np.linspace(1, 2, d.n_s), "acceleration"),
@@ -54,7 +54,7 @@ def test_frequency_response_identity(name, method):
             Sensor("disp", np.ones(d.n_s))]
     kw = dict(sensors=sens, modal_outputs=True, force_inputs=True)
     model = ase_model(fit, p.structure, fl, **kw)
-    assert model.n_lag == fit.n_lag_states
+    assert model.n_lag_states == fit.n_lag_states
     om = np.array([0.3, 7.0, 40.0, 90.0, 300.0])
     G = collapse(model.frequency_response(om), om, d.n_c, d.n_g, d.n_s)
     Gd = direct_response(lambda k: fit.evaluate([k])[0], p.structure, fl, om, b=d.b, n_s=d.n_s,

@@ -219,5 +219,6 @@ def test_parse_errors_name_key_and_line():
         parse_spec('[data]\nsource = "x"\n[flight]\nspeed = 3\n')
     with pytest.raises(ProblemFileError, match=r"\[data\] needs 'source'"):
         parse_spec("[data]\nb = 1.0\n")
-    with pytest.raises(ProblemFileError, match=r"'fit.method' \(line 4\) must be 'als'"):
+    with pytest.raises(ProblemFileError, match=r"'fit.method' \(line 4\): fit method must be "
+                                               r"one of nlp, als, roger, got 'pade'"):
         parse_spec('[data]\nsource = "x"\n[fit]\nmethod = "pade"\n')

@@ -23,7 +23,7 @@ def test_problems_lists_bundled():
 
 
 def test_fit_ha145b_json():
-    r = run("fit", "ha145b", "--lags", "6", "--json")
+    r = run("fit", "ha145b", "--method", "als", "--lags", "6", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     for key in ("method", "n_lag_states", "roots", "eps_total", "column_errors",
@@ -87,8 +87,10 @@ def test_fit_nlp_free_roots_json():
 
 
 def test_free_roots_needs_nlp():
-    r = run("fit", "typical_section", "--free-roots")
-    assert r.returncode == 2 and "--free-roots and --starts apply to --method nlp" in r.stderr
+    r = run("fit", "typical_section", "--method", "als", "--free-roots")
+    assert r.returncode == 2 and "--free-roots True applies to --method nlp" in r.stderr
+    r = run("fit", "typical_section", "--method", "roger", "--starts", "2")
+    assert r.returncode == 2 and "--starts 2 applies to --method nlp, not 'roger'" in r.stderr
 
 
 def test_flutter_pk_json():
@@ -153,12 +155,12 @@ def test_max_iter_reaches_the_nlp_and_max_cycles_the_als():
     full = json.loads(run(*base, "--method", "nlp", "--free-roots").stdout)
     assert full["solver_status"] == "Solve_Succeeded" and full["eps_total"] < capped["eps_total"]
     assert any(a != "free" for a in full["root_activity"])
-    als = json.loads(run(*base, "--max-cycles", "7").stdout)
+    als = json.loads(run(*base, "--method", "als", "--max-cycles", "7").stdout)
     assert als["iterations"] == 7 and als["status"] == "cycle cap" and als["success"]
-    r = run("fit", "ha145b", "--lags", "6", "--max-iter", "5")
-    assert r.returncode == 2 and "--max-cycles" in r.stderr
+    r = run("fit", "ha145b", "--lags", "6", "--method", "als", "--max-iter", "5")
+    assert r.returncode == 2 and "--max-iter 5 applies to --method nlp" in r.stderr
     r = run("fit", "ha145b", "--lags", "6", "--method", "nlp", "--rtol", "1e-3")
-    assert r.returncode == 2 and "--rtol applies to --method als" in r.stderr
+    assert r.returncode == 2 and "--rtol 0.001 applies to --method als" in r.stderr
 
 
 def test_compare_shows_progress_and_honours_max_iter():

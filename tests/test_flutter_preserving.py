@@ -113,9 +113,9 @@ def test_cli_preserve_flutter_and_problem_file(tmp_path):
                               "statespace", "--json"], capture_output=True, text=True,
                        timeout=300)
     assert json.loads(r.stdout)["flutter"][0]["speed"] == pytest.approx(12709.85, rel=1e-5)
-    r = subprocess.run(run + ["fit", "ha145b", "--preserve-flutter"], capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 2 and "needs --method nlp" in r.stderr
+    r = subprocess.run(run + ["fit", "ha145b", "--method", "als", "--preserve-flutter"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "--preserve-flutter 'all' applies to --method nlp" in r.stderr
     toml = tmp_path / "p.toml"
     toml.write_text('[data]\nsource = "typical_section"\n[fit]\nlags = 3\n'
                     'preserve_flutter = true\n[flutter]\nmethods = ["pk", "statespace"]\n'
@@ -130,4 +130,5 @@ def test_cli_preserve_flutter_and_problem_file(tmp_path):
                     'preserve_flutter = true\n')
     r = subprocess.run(run + ["build", str(toml), "--out", str(tmp_path / "o2")],
                        capture_output=True, text=True, timeout=300)
-    assert r.returncode == 2 and "needs [fit] method = 'nlp'" in r.stderr
+    assert r.returncode == 2 and ("'fit.preserve_flutter' (line 5): fit preserve_flutter = "
+                                  "'all' applies to method nlp, not 'als'") in r.stderr

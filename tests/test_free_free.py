@@ -111,7 +111,7 @@ def test_fits_keep_rigid_body_kinematics(name):
     d = p.aero
     kin = rigid_kinematics(d)
     R = list(d.rigid_modes)
-    for fit in (fit_als(d, lags=4, constraints=p.constraints, max_iter=100, rtol=1e-6),
+    for fit in (fit_als(d, lags=4, constraints=p.constraints, max_cycles=100, rtol=1e-6),
                 fit_nlp(d, lags=4, constraints=p.constraints)):
         S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)
         assert kin.residual(fit.A0[:, R], S[:, R], d.b) < 1e-10
@@ -122,7 +122,7 @@ def test_fits_keep_rigid_body_kinematics(name):
 def test_a_table_without_k0_fits_with_the_defaults(transport):
     """k = 0.001, 0.01, ... (no k = 0): the first point is the k = 0 point by the default
     k0_tol, and the result says so."""
-    res = fit_als(transport.aero, lags=3, max_iter=50, rtol=1e-6)
+    res = fit_als(transport.aero, lags=3, max_cycles=50, rtol=1e-6)
     desc = res.constraints.describe()
     assert "k = 0 point: k[0] = 0.001 (quasi-steady, within k0_tol)" in desc
     assert "A0=Q(0), slope@k=0" in desc
@@ -138,8 +138,8 @@ def test_mode_signs_do_not_change_the_fit(transport):
     cs = np.r_[flip, np.ones(d.n_cols - d.n_s)]
     d2 = d.replace(Q=d.Q * rs[None, :, None] * cs[None, None, :])
     cons = transport.constraints
-    a = fit_als(d, lags=8, constraints=cons, max_iter=300)
-    b = fit_als(d2, lags=8, constraints=cons, max_iter=300)
+    a = fit_als(d, lags=8, constraints=cons, max_cycles=300)
+    b = fit_als(d2, lags=8, constraints=cons, max_cycles=300)
     assert b.eps_total == pytest.approx(a.eps_total, rel=1e-9)
     a = fit_nlp(d, lags=4, constraints=cons, free_roots=True)
     b = fit_nlp(d2, lags=4, constraints=cons, free_roots=True)
@@ -252,7 +252,7 @@ def test_transport_state_space_keeps_the_zero_roots(transport):
     that ignores the kinematics (rigid_body=False) splits them into an unstable real
     root, which the sweep reports with its cause."""
     d, st = transport.aero, transport.structure
-    fit = fit_als(d, lags=6, constraints=transport.constraints, max_iter=300)
+    fit = fit_als(d, lags=6, constraints=transport.constraints, max_cycles=300)
     for V in (80.0, 200.0, 400.0):
         ev = np.linalg.eigvals(ase_model(fit, st, FlightCondition(transport.rho, V)).A)
         tol = 1e-6 * max(np.sqrt(st.K.max()), V / d.b)
@@ -262,7 +262,7 @@ def test_transport_state_space_keeps_the_zero_roots(transport):
     ss = statespace_flutter(fit, st, rho=transport.rho, velocities=transport.velocities)
     assert ss.unstable_at_start == []
     bad = fit_als(d, lags=6, constraints=Constraints(kf=0.15, kg=0.15, rigid_body=False),
-                  max_iter=300)
+                  max_cycles=300)
     with pytest.warns(RuntimeWarning, match="breaks rigid-body kinematics"):
         ss = statespace_flutter(bad, st, rho=transport.rho, velocities=transport.velocities)
     assert ss.unstable_at_start and ss.unstable_at_start[0]["kind"] == "real"

@@ -46,7 +46,7 @@ def test_free_roots_recover_exact_model_from_perturbed_roots():
                                      ("ha145b", 4)])
 def test_fixed_roots_reach_als_optimum_or_lower(name, m):
     p = problems.load(name)
-    als = fit_als(p.aero, lags=m, constraints=p.constraints, max_iter=20000, rtol=1e-12)
+    als = fit_als(p.aero, lags=m, constraints=p.constraints, max_cycles=20000, rtol=1e-12)
     nlp = fit_nlp(p.aero, lags=m, constraints=p.constraints)
     assert nlp.success, nlp.message
     assert nlp.eps_total <= als.eps_total * (1 + 1e-6)
@@ -62,7 +62,7 @@ def test_fixed_roots_leave_the_als_plateau_on_ha145b():
     p = problems.load("ha145b")
     r6 = -np.geomspace(0.05, 1.0, 6)
     ws = fit_als(p.aero, roots=r6, constraints=p.constraints, D0=default_D(10, 6),
-                 max_iter=300, rtol=1e-10)  # the paper's initial D: its basin holds the
+                 max_cycles=300, rtol=1e-10)  # the paper's initial D: its basin holds the
     assert ws.status == "cycle cap"  # optimum below
     res = fit_nlp(p.aero, roots=r6, constraints=p.constraints, warm_start=ws)
     assert res.success, res.message
@@ -142,7 +142,7 @@ def test_never_worse_than_warm_start():
     p = problems.load("ha145b")
     with pytest.warns(RuntimeWarning, match="Ipopt status Maximum_Iterations_Exceeded"):
         res = fit_nlp(p.aero, lags=6, constraints=p.constraints,
-                      settings=NLPSettings(max_iter=2, warm_start_iter=50))
+                      settings=NLPSettings(max_iter=2, warm_start_cycles=50))
     assert not res.success
     assert res.eps_total <= res.warm_start_eps * (1 + 1e-12)
     assert res.max_constraint_violation <= rel_tol(p.aero, 1e-8)

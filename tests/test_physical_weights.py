@@ -98,7 +98,7 @@ def test_dryden_low_frequency_limit():
 
 def test_physical_fit_runs_with_als():
     p = problems.load("ha145b")
-    res = fit_als(p.aero, lags=4, constraints=p.constraints, max_iter=3000, rtol=1e-6,
+    res = fit_als(p.aero, lags=4, constraints=p.constraints, max_cycles=3000, rtol=1e-6,
                   weighting=PhysicalWeighting(p.structure, rho=p.rho, V=10000.0))
     assert res.weighting == "physical"
     assert abs(res.weighted_magnitudes().max() - 1.0) < 1e-12
@@ -120,7 +120,7 @@ def test_physical_beats_normalized_flutter_q_on_ha145b():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # ALS cap: not the point here
                 fit = fit_als(p.aero, roots=-np.geomspace(0.05, 1.0, m),
-                              constraints=p.constraints, weighting=w, max_iter=3000)
+                              constraints=p.constraints, weighting=w, max_cycles=3000)
             ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=v).first()
             err[name] = abs(compare_flutter(ss, base)["dynamic_pressure_pct"])
         print(f"HA145B m={m}: flutter q error N {err['N']:.3f} %, P {err['P']:.3f} %")
@@ -150,7 +150,7 @@ def test_physical_beats_normalized_flutter_q_on_roll_wing():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 fit = fit_als(p.aero, roots=-np.geomspace(0.1, 2.4, m),
                               constraints=Constraints(kf=2.0, kg=2.0), weighting=w,
-                              max_iter=3000)
+                              max_cycles=3000)
             ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=v).first()
             err[name] = abs(compare_flutter(ss, base)["dynamic_pressure_pct"])
         assert err["P"] < err["N"], (m, err)

@@ -25,6 +25,12 @@ def _check_first(ns):  # HA145B, m = 6: ALS, free-root NLP, Roger
     assert Path("fit.npz").is_file()
 
 
+def _check_spec(ns):  # run_fit with the defaults: the free-root NLP of fit_nlp above
+    assert ns["res"].eps_total == pytest.approx(ns["nlp"].eps_total, rel=1e-12)
+    assert ns["res"].als_eps_total == pytest.approx(0.15255, abs=5e-6)
+    assert ns["spec"].free and ns["spec"].method == "nlp"
+
+
 def _check_custom(ns):
     assert ns["fit"].success
     assert ns["fit"].eps_total == pytest.approx(0.46337, abs=5e-6)
@@ -65,7 +71,7 @@ def _check_state_space(ns):  # typical section with flap; NASA TP-2015-218765: 1
     assert ns["model"].output_labels == ("pitch_rate", "hinge[hinge]")
 
 
-CHECKS = [("fit_roger(", _check_first), ("Custom(", _check_custom),
+CHECKS = [("fit_roger(", _check_first), ("run_fit(", _check_spec), ("Custom(", _check_custom),
           ("PhysicalWeighting(", _check_physical), ('"fighter"', _check_free_free),
           ("PreserveFlutter(", _check_preserve), ("ase_model(", _check_state_space)]
 

@@ -38,7 +38,7 @@ def test_roger_needs_more_states_for_same_error_on_ha145b():
     gives eps_t >= 0.58 for any of these roots, minimum-state with m = 10 about 0.1."""
     p = problems.load("ha145b")
     rog = [fit_roger(p.aero, roots=[r], constraints=p.constraints) for r in (-0.1, -0.3, -1.0)]
-    ms10 = fit_als(p.aero, lags=10, constraints=p.constraints, max_iter=1000, rtol=1e-4)
+    ms10 = fit_als(p.aero, lags=10, constraints=p.constraints, max_cycles=1000, rtol=1e-4)
     assert all(r.n_lag_states == ms10.n_lag_states == 10 for r in rog)
     assert ms10.eps_total < 0.25 * min(r.eps_total for r in rog)
 

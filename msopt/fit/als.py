@@ -156,15 +156,16 @@ def fit_als(
     constraints=None,
     weighting="normalized",
     D0: np.ndarray | None = None,
-    max_iter: int = 500,
+    max_cycles: int = 500,
     rtol: float = 1e-7,
+    max_iter: int | None = None,
 ) -> FitResult:
     """Fit the minimum-state approximation with fixed roots by alternating least squares.
 
     Solves Eq. 24 in the weighted least-squares sense: for the current D each
     column of E (Eq. 26-27), then for that E each row of D (Eq. 28-29); one
     D -> E -> D cycle per iteration, until the relative improvement of the total
-    error (Eq. 30) falls below ``rtol`` or ``max_iter`` cycles have run. The
+    error (Eq. 30) falls below ``rtol`` or ``max_cycles`` cycles have run. The
     coefficients A0, A1, A2 follow from the constraints (Eq. 21-23) or, where a
     term leaves some of them free, from the same least squares.
 
@@ -187,16 +188,19 @@ def fit_als(
         procedure); default :func:`initial_D` (sign-covariant; the paper's own
         default, which depends on the signs of the modes, is
         ``D0=default_D(n_rows, m)``).
-    max_iter : int
+    max_cycles : int
         Cap on D -> E -> D cycles.
     rtol : float
         Stop when ``(eps_prev - eps) <= rtol * eps_prev``.
+    max_iter : int, optional
+        Former name of ``max_cycles`` (deprecated: ``max_iter`` is Ipopt's iteration
+        cap in :func:`~msopt.fit.fit_nlp`); gives a DeprecationWarning.
 
     Returns
     -------
     FitResult
         ``history`` holds eps_t after each cycle (the paper's Fig. 2); ``status`` is
-        ``"converged"`` (the rtol rule), ``"cycle cap"`` (``max_iter`` cycles: a valid
+        ``"converged"`` (the rtol rule), ``"cycle cap"`` (``max_cycles`` cycles: a valid
         fit on the slow tail, ``success`` stays True and the message gives the rate of
         improvement) or ``"ill-conditioned"`` (eps_t rose in a cycle: ``success`` is
         False, with a RuntimeWarning).
@@ -215,8 +219,12 @@ def fit_als(
     R = pick_roots(data, roots, lags)
     m = R.size
     check_size(data, table, W, m)
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+    if max_iter is not None:
+        warnings.warn("fit_als(max_iter=...) is deprecated: the ALS cycle cap is max_cycles",
+                      DeprecationWarning, stacklevel=3)
+        max_cycles = max_iter
+    if isinstance(max_cycles, bool) or int(max_cycles) != max_cycles or max_cycles < 1:
+        raise ValueError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
     if not rtol >= 0:
         raise ValueError(f"rtol must be >= 0, got {rtol}")
 
@@ -244,7 +252,7 @@ def fit_als(
     increased = 0.0
     E = None
     normal = _Normal(sys)
-    for it in range(int(max_iter)):
+    for it in range(int(max_cycles)):
         E = normal.solve_E(D)
         D = normal.solve_D(E)
         D, E = _rebalance(D, E)
@@ -270,9 +278,9 @@ def fit_als(
         tail = history[-min(11, nit):]
         rate = (tail[0] - tail[-1]) / (tail[0] * max(len(tail) - 1, 1)) if len(tail) > 1 else 0.0
         msg = (
-            f"stopped at the cycle cap max_iter = {max_iter} with eps_t = {history[-1]:.6g}, "
+            f"stopped at the cycle cap max_cycles = {max_cycles} with eps_t = {history[-1]:.6g}, "
             f"still improving by {rate:.2g} per cycle (relative, last {len(tail) - 1} cycles): "
-            f"the normal slow tail of alternating least squares. Raise max_iter, or refine "
+            f"the normal slow tail of alternating least squares. Raise max_cycles, or refine "
             f"with the joint NLP (fit_nlp), which does not stall on ALS plateaus"
         )
     if increased > 1e-8:

@@ -87,7 +87,7 @@ class NLPSettings:
     ipopt_options : dict
         Further Ipopt options (without the ``ipopt.`` prefix), e.g.
         ``{"mu_strategy": "adaptive"}``; the linear solver stays MUMPS.
-    warm_start_iter : int
+    warm_start_cycles : int
         ALS cycles for the warm start of each start.
     min_gap : float
         Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``
@@ -105,7 +105,7 @@ class NLPSettings:
     tol: float = 1e-9
     print_level: int = 0
     expand: bool = False
-    warm_start_iter: int = 300
+    warm_start_cycles: int = 300
     min_gap: float = 0.5
     feasibility_tol: float = 1e-7
     hessian: str = "exact"
@@ -128,8 +128,8 @@ class NLPSettings:
             raise ValueError(f"tol must be > 0, got {self.tol}")
         if not 0 <= self.min_gap:
             raise ValueError(f"min_gap must be >= 0, got {self.min_gap}")
-        if int(self.warm_start_iter) < 1:
-            raise ValueError(f"warm_start_iter must be >= 1, got {self.warm_start_iter}")
+        if int(self.warm_start_cycles) < 1:
+            raise ValueError(f"warm_start_cycles must be >= 1, got {self.warm_start_cycles}")
 
 
 def default_root_bounds(data: AeroData, table: ConstraintTable | None = None):
@@ -833,7 +833,7 @@ def fit_nlp(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ws = fit_als(data, roots=rs, constraints=table, weighting=W,
-                             max_iter=settings.warm_start_iter, rtol=1e-10)
+                             max_cycles=settings.warm_start_cycles, rtol=1e-10)
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
         ws_viol, _ = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol

@@ -26,9 +26,9 @@ def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
     Parameters
     ----------
     A0, A1, A2 : ndarray, shape (n_rows, n_cols)
-    D : ndarray, shape (n_rows, n_lag)
-    E : ndarray, shape (n_lag, n_cols)
-    R : ndarray, shape (n_lag,)
+    D : ndarray, shape (n_rows, m)
+    E : ndarray, shape (m, n_cols)
+    R : ndarray, shape (m,)
         Diagonal of R (the roots).
     k : array_like, shape (n,)
 
@@ -81,9 +81,9 @@ def slope_at_zero(A1, D, E, R) -> np.ndarray:
     ----------
     A1 : array_like, shape (n_rows, n_cols)
         Coefficient of ``s_bar`` in Eq. 18.
-    D : array_like, shape (n_rows, n_lag)
-    E : array_like, shape (n_lag, n_cols)
-    R : array_like, shape (n_lag,)
+    D : array_like, shape (n_rows, m)
+    E : array_like, shape (m, n_cols)
+    R : array_like, shape (m,)
         Diagonal of R (the roots, non-zero).
 
     Returns
