@@ -79,6 +79,9 @@ class FitSpec:
         NLP with free roots: ALS cycles of the warm start of each start.
     max_iter : int
         NLP: Ipopt iteration cap per start.
+    tol : float
+        NLP: Ipopt's convergence tolerance (on the objective scaled to 1 at the warm
+        start).
     preserve_flutter : {"none", "all", "first"}
         NLP: constrain the fit to reproduce the p-k flutter points of the speed sweep
         (all crossings or the first); the problem file also takes true / false.
@@ -109,6 +112,8 @@ class FitSpec:
     warm_start_cycles: int = _opt(300, "free roots: ALS cycles of each start's warm start",
                                   methods=("nlp",))
     max_iter: int = _opt(3000, "Ipopt iteration cap per start", methods=("nlp",))
+    tol: float = _opt(1e-9, "Ipopt convergence tolerance (objective scaled to 1 at the warm "
+                      "start)", methods=("nlp",))
     preserve_flutter: Literal["none", "all", "first"] = _opt(
         "none", "keep the p-k flutter points of the speed sweep (all, or the first)",
         methods=("nlp",))
@@ -137,8 +142,9 @@ class FitSpec:
                 raise ValueError(f"fit {name} must be an integer >= 1, got {v!r}")
         if not self.min_gap >= 0:
             raise ValueError(f"fit min_gap must be >= 0, got {self.min_gap!r}")
-        if not self.rtol > 0:
-            raise ValueError(f"fit rtol must be > 0, got {self.rtol!r}")
+        for name in ("rtol", "tol"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"fit {name} must be > 0, got {getattr(self, name)!r}")
         if self.root_bounds is not None:
             lo_hi = tuple(float(x) for x in self.root_bounds)
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1] < 0:
@@ -178,7 +184,7 @@ class FitSpec:
         from .fit import NLPSettings
 
         kw = {"max_iter": int(self.max_iter), "min_gap": float(self.min_gap),
-              "warm_start_cycles": int(self.warm_start_cycles)}
+              "warm_start_cycles": int(self.warm_start_cycles), "tol": float(self.tol)}
         kw.update(overrides)
         return NLPSettings(**kw)
 

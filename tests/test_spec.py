@@ -18,7 +18,7 @@ from msopt.problemfile import ProblemFileError, parse_spec
 README = Path(__file__).resolve().parents[1] / "README.md"
 NON_DEFAULT = {"free_roots": True, "starts": 3, "seed": 4, "root_bounds": (-3.0, -0.01),
                "min_gap": 0.25, "max_cycles": 7, "rtol": 1e-3, "warm_start_cycles": 9,
-               "max_iter": 11, "preserve_flutter": "first", "extra": (object(),)}
+               "max_iter": 11, "tol": 1e-6, "preserve_flutter": "first", "extra": (object(),)}
 
 
 def _fit_args(*argv):
@@ -91,6 +91,15 @@ def test_run_fit_is_the_fit_functions_with_the_problem_constraints():
     assert res.eps_total == ref.eps_total
     np.testing.assert_array_equal(res.roots, ref.roots)
     assert res.als_eps_total > res.eps_total
+
+
+def test_tol_reaches_ipopt():
+    """A looser Ipopt tolerance from the problem file stops HA145B m = 6 earlier."""
+    p = problems.load("ha145b")
+    loose = run_fit(p, parse_spec('[data]\nsource = "ha145b"\n[fit]\ntol = 1e-4\n').fit)
+    tight = run_fit(p, FitSpec())
+    assert loose.success and tight.success and loose.nit < tight.nit
+    assert tight.eps_total <= loose.eps_total
 
 
 def test_max_iter_of_a_problem_file_reaches_ipopt():
