@@ -24,7 +24,7 @@ import numpy as np
 if TYPE_CHECKING:  # msopt.constraints imports this module
     from .constraints import Constraints
 
-__all__ = ["AeroData", "Structure", "Problem", "rigid_body_modes"]
+__all__ = ["AeroData", "Structure", "Problem", "Partition", "partition", "rigid_body_modes"]
 
 
 def _floats(name: str, a) -> np.ndarray:
@@ -49,6 +49,36 @@ def _check_finite(name: str, a: np.ndarray) -> None:
             f"{name} has {int(bad.sum())} non-finite value(s); first at index {idx}: "
             f"{a[idx].item()!r}"
         )
+
+
+@dataclass(frozen=True)
+class Partition:
+    """Slices of the blocks of ``Q[:, rows, cols]``: ``s`` the structural modes (rows
+    and columns), ``c`` the control-surface and ``g`` the gust columns, ``h`` the
+    hinge-moment rows."""
+
+    s: slice
+    c: slice
+    g: slice
+    h: slice
+
+
+def partition(n_s: int, n_c: int = 0, n_g: int = 0, n_h: int = 0) -> Partition:
+    """The block slices of a table with ``n_s`` structural modes, ``n_c`` control
+    surfaces, ``n_g`` gusts and ``n_h`` hinge-moment rows (rows: modes then hinge
+    moments; columns: modes, controls, gusts).
+
+    Parameters
+    ----------
+    n_s, n_c, n_g, n_h : int
+        Block sizes.
+
+    Returns
+    -------
+    Partition
+    """
+    return Partition(s=slice(0, n_s), c=slice(n_s, n_s + n_c),
+                     g=slice(n_s + n_c, n_s + n_c + n_g), h=slice(n_s, n_s + n_h))
 
 
 @dataclass(frozen=True)
@@ -224,6 +254,12 @@ class AeroData:
     def n_cols(self) -> int:
         """Number of columns of Q (structural + control + gust)."""
         return self.Q.shape[2]
+
+    @property
+    def partition(self) -> Partition:
+        """Slices of the structural (rows and columns), control, gust columns and
+        hinge-moment rows (:func:`partition`)."""
+        return partition(self.n_s, self.n_c, self.n_g, self.n_h)
 
     @property
     def gust_columns(self) -> np.ndarray:

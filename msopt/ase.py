@@ -47,13 +47,15 @@ Sensors (Eq. 15-16): ``y = Psi xi``, ``Psi xi'`` or ``Psi xi''`` (the last throu
 from __future__ import annotations
 
 import os
+import typing
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
-from .aero import Structure
+from .aero import Structure, partition
 from .fit.result import FitResult
 
 __all__ = [
@@ -61,7 +63,8 @@ __all__ = [
     "direct_response", "check_positive_definite",
 ]
 
-SENSOR_KINDS = ("displacement", "velocity", "acceleration")
+SensorKind = Literal["displacement", "velocity", "acceleration"]
+SENSOR_KINDS: tuple[str, ...] = typing.get_args(SensorKind)
 
 
 @dataclass(frozen=True)
@@ -109,7 +112,7 @@ class Sensor:
 
     name: str
     psi: np.ndarray
-    kind: str = "displacement"
+    kind: SensorKind = "displacement"
 
     def __post_init__(self) -> None:
         psi = np.atleast_1d(np.asarray(self.psi, dtype=float))
@@ -287,7 +290,7 @@ def _check_fit(fit: FitResult, structure: Structure):
         raise ValueError(f"structure has {structure.n_s} modes but the fit has n_s = {d.n_s}")
     check_positive_definite("M (generalized mass)", structure.M)
     if d.n_g:
-        g = np.asarray(fit.A2)[:, d.n_s + d.n_c:]
+        g = np.asarray(fit.A2)[:, d.partition.g]
         if np.abs(g).max() > 1e-12 * max(float(np.abs(fit.A2).max()), 1e-300):
             raise ValueError(
                 "the fit has A2 != 0 on the gust columns (gust_a2_zero=False): the state-space "
@@ -348,10 +351,8 @@ def ase_model(
     rho, V, q = flight.rho, flight.V, flight.q
     A0, A1, A2, Dm, Em, R = fit.A0, fit.A1, fit.A2, fit.D, fit.E, np.asarray(fit.R)
     m = R.size
-    s_ = slice(0, n_s)
-    c_ = slice(n_s, n_s + n_c)
-    g_ = slice(n_s + n_c, n_s + n_c + n_g)
-    h_ = slice(n_s, n_s + n_h)
+    part = d.partition
+    s_, c_, g_, h_ = part.s, part.c, part.g, part.h
     Mt = structure.M - 0.5 * rho * b**2 * A2[s_, s_]
     if np.linalg.cond(Mt) > 1e12:
         raise ValueError(
@@ -488,10 +489,8 @@ def direct_response(Qfun, structure: Structure, flight: FlightCondition, omega, 
     """
     V, q = flight.V, flight.q
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
-    s_ = slice(0, n_s)
-    c_ = slice(n_s, n_s + n_c)
-    g_ = slice(n_s + n_c, n_s + n_c + n_g)
-    h_ = slice(n_s, n_s + n_h)
+    part = partition(n_s, n_c, n_g, n_h)
+    s_, c_, g_, h_ = part.s, part.c, part.g, part.h
     Msc = structure.Msc if n_c else np.zeros((n_s, 0))
     out = []
     for w in omega:

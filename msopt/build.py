@@ -1,18 +1,24 @@
 """``msopt build``: from a problem file to a validated state-space model, with a report.
 
-The steps, each a plain call of the library (so a Python user can run them one by one,
-see README "Python API parity"):
+The build is a sequence of named steps, each a public function over typed values (so a
+Python user can run them one by one, see README "Python API parity"):
 
-1. load and validate the data (:func:`msopt.io.load_problem`);
-2. fit: ALS warm start, then the joint NLP (:func:`msopt.fit.fit_nlp`), or ALS / Roger;
-3. state-space model at the reference speed (:func:`msopt.ase.ase_model`; closed
-   loop with :func:`msopt.ase.closed_loop` when actuators and a control law are given);
-4. checks: fit errors; frequency-response identity of the realization against
-   ``Q~(i omega b / V)``; flutter of the model against the p-k baseline on the table;
-5. write the fit, the model (``.npz`` and MATLAB ``.mat``), ``summary.json``, the
-   figures (PNG) and ``report.html``.
+1. :func:`load_step`: load and validate the data (:func:`msopt.io.load_problem`), the
+   flight condition, sensors, actuators, gains and weights -> :class:`BuildInputs`;
+2. :func:`fit_step`: the ``[fit]`` specification run by :func:`msopt.spec.run_fit`;
+3. :func:`pk_step`: the flutter baseline, p-k on the table;
+4. :func:`model_step`: the state-space model at the reference speed
+   (:func:`msopt.ase.ase_model`; closed loop with :func:`msopt.ase.closed_loop` when
+   actuators and a control law are given);
+5. :func:`checks_step`: frequency-response identity of the realization against
+   ``Q~(i omega b / V)``; flutter of the model; the ``[compare]`` sweep;
+6. :func:`outputs_step`, the only step that writes: the fit, the model (``.npz`` and
+   MATLAB ``.mat``), the figures (PNG), ``summary.json`` (derived from the typed
+   :class:`BuildResult`) and ``report.html``.
 
-A failed step raises :class:`BuildError` naming the step; files written before stay.
+A failed step raises :class:`BuildError` naming the step; what the steps before it made
+(the fit, the model) is written first, and the message of an interrupted build lists
+those files.
 """
 
 from __future__ import annotations
@@ -36,7 +42,9 @@ from .io import load_problem
 from .problemfile import BuildSpec, ProblemFileError, load_spec, velocities_of
 from .spec import run_fit
 
-__all__ = ["BuildError", "BuildResult", "build", "default_problem_file", "spec_constraints"]
+__all__ = ["BuildError", "BuildInputs", "BuildResult", "build", "default_problem_file",
+           "spec_constraints", "load_step", "fit_step", "pk_step", "model_step", "checks_step",
+           "outputs_step"]
 
 log = logging.getLogger(__name__)
 
@@ -49,19 +57,118 @@ class BuildError(RuntimeError):
         self.step = step
 
 
-@dataclass
-class BuildResult:
-    """What a build produced: the summary (``summary.json``) and the objects behind it."""
+@dataclass(frozen=True)
+class BuildInputs:
+    """The checked inputs of a build (the ``load`` step): the problem, the flight
+    condition and sweep, constraints, sensors, actuators and weighting."""
 
-    summary: dict
-    outputs: dict = field(default_factory=dict)
-    problem: object = None
-    fit: object = None
-    model: object = None
+    problem: object
+    rho: float
+    velocities: np.ndarray
+    reference_velocity: float
+    constraints: Constraints
+    sensors: tuple
+    actuators: tuple
+    weighting: object
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    """What a build produced, as typed objects; ``summary`` (the content of
+    ``summary.json``) and the report are derived from it.
+
+    Attributes
+    ----------
+    spec : BuildSpec
+        The problem file.
+    inputs : BuildInputs
+        The checked inputs (problem, flight condition, constraints, weighting).
+    fit : FitResult
+    model : ASEModel
+        The open-loop model at the reference speed.
+    closed_loop : control.StateSpace or None
+    pk, statespace : FlutterResult or None
+        Flutter by p-k on the table and of the state-space model.
+    comparison : ComparisonResult or None
+        The ``[compare]`` sweep.
+    frequency_response_error : float
+        Largest relative difference between the realization's frequency response and
+        the direct one from ``Q~(i omega b / V)`` (the check step).
+    times_s : dict
+        Wall time per step (``load``, ``fit``, ``pk``, ``model``, ``checks``, ``report``,
+        ``total``).
+    outputs : dict
+        Name -> path of every file written (the outputs step).
+    out_dir : Path
+    """
+
+    spec: BuildSpec
+    inputs: BuildInputs
+    fit: object
+    model: object
     closed_loop: object = None
     pk: object = None
     statespace: object = None
     comparison: object = None
+    frequency_response_error: float = float("nan")
+    times_s: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
+    out_dir: Path = Path("msopt-out")
+
+    @property
+    def problem(self):
+        """The loaded problem (``inputs.problem``)."""
+        return self.inputs.problem
+
+    @property
+    def flutter_error(self):
+        """The state-space flutter point's errors against p-k (a FlutterError)."""
+        return compare_flutter(self.statespace.first() if self.statespace else None,
+                               self.pk.first() if self.pk else None)
+
+    @property
+    def summary(self) -> dict:
+        """The JSON-serialisable summary (``summary.json``), derived from the fields."""
+        spec, inp, fit, model = self.spec, self.inputs, self.fit, self.model
+        aero = inp.problem.aero
+        w = inp.weighting
+        ev = model.eigenvalues()
+        V_ref, rho = inp.reference_velocity, inp.rho
+        return {
+            "title": spec.title,
+            "weighting": spec.weighting.get("method", "normalized"),
+            **({"weighting_floor": w.floor} if hasattr(w, "floor") else {}),
+            "source": str(spec.data["source"]),
+            "units": aero.units,
+            "table": {"n_k": aero.n_k, "n_rows": aero.n_rows, "n_cols": aero.n_cols,
+                      "n_s": aero.n_s, "n_c": aero.n_c, "n_g": aero.n_g, "n_h": aero.n_h,
+                      "k": [float(x) for x in aero.k], "b": aero.b, "mach": aero.mach,
+                      "rigid_modes": [aero.col_labels[i] for i in aero.rigid_modes]},
+            "constraints": fit.constraints.describe().splitlines(),
+            "fit_spec": spec.fit.to_dict(),
+            "fit": fit.summary() | {"als_eps_total": fit.get("als_eps_total")},
+            "model": {"reference_velocity": V_ref, "rho": rho,
+                      "dynamic_pressure": 0.5 * rho * V_ref**2, "n_states": model.n_states,
+                      "n_lag_states": model.n_lag_states,
+                      "state_labels": list(model.state_labels),
+                      "input_labels": list(model.input_labels),
+                      "output_labels": list(model.output_labels),
+                      "eigenvalues": [[float(e.real), float(e.imag)] for e in ev],
+                      "closed_loop_states": None if self.closed_loop is None
+                      else int(self.closed_loop.nstates)},
+            "checks": {"frequency_response_max_rel_error": self.frequency_response_error},
+            "flutter": {
+                "pk": None if self.pk is None else self.pk.summary(),
+                "statespace": None if self.statespace is None else self.statespace.summary(),
+                "error_pct": self.flutter_error.to_dict(),
+            },
+            "compare": None if self.comparison is None else self.comparison.to_dict(),
+            "times_s": dict(self.times_s),
+            "versions": _versions(),
+            # the files beside summary.json (it and the report rendered from it excluded)
+            "outputs": {k: str(Path(v).relative_to(self.out_dir))
+                        for k, v in self.outputs.items() if k not in ("summary", "report")},
+        }
 
 
 def default_problem_file() -> Path:
@@ -280,6 +387,13 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
                                 f"incomplete (no summary.json or report.html)") from None
 
 
+def _timed(times, key, fn):
+    t = time.perf_counter()
+    out = fn()
+    times[key] = times.get(key, 0.0) + time.perf_counter() - t
+    return out
+
+
 def _build(spec, out, progress, outputs) -> BuildResult:
     progress = progress or (lambda msg: None)
     if spec is None:
@@ -289,12 +403,48 @@ def _build(spec, out, progress, outputs) -> BuildResult:
     outdir = Path(out if out is not None else spec.output.get("dir", "msopt-out"))
     t_all = time.perf_counter()
     times = {}
+    _check_writable(outdir)  # before the work; created at the first file
+    inputs = _timed(times, "load", lambda: load_step(spec, progress))
+    done = {}  # what the steps made: on a failure the outputs step writes that much
+    try:
+        done["fit"] = _timed(times, "fit", lambda: fit_step(spec, inputs, progress))
+        done["pk"] = _timed(times, "pk", lambda: pk_step(spec, inputs, progress))
+        done["model"], done["closed_loop"] = _timed(
+            times, "model", lambda: model_step(spec, inputs, done["fit"], progress))
+        checks = _timed(times, "checks", lambda: checks_step(spec, inputs, done["fit"],
+                                                             done["pk"], progress))
+    except BaseException:
+        if "fit" in done:
+            _write_models(outdir, done.get("fit"), done.get("model"),
+                          done.get("closed_loop"), outputs)
+        raise
+    result = BuildResult(spec=spec, inputs=inputs, fit=done["fit"], model=done["model"],
+                         closed_loop=done["closed_loop"], pk=done["pk"], out_dir=outdir,
+                         times_s=times, **checks)
+    return outputs_step(result, progress, outputs, t_all)
 
-    # 0. output directory: writable (checked before the work, created at the first file)
-    _check_writable(outdir)
-    figs_dir = outdir / "figures"
 
-    # 1. load
+# the steps ---------------------------------------------------------------------------
+def load_step(spec: BuildSpec, progress) -> BuildInputs:
+    """Load the data and check every input the later steps use (``load``, ``check
+    inputs``, ``weights``).
+
+    Parameters
+    ----------
+    spec : BuildSpec
+        The problem file.
+    progress : callable
+        Called with each step's name.
+
+    Returns
+    -------
+    BuildInputs
+
+    Raises
+    ------
+    BuildError
+        The step that failed and why.
+    """
     def load():
         d = dict(spec.data)
         src = d.pop("source")
@@ -305,10 +455,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
                             rho=d.get("rho"), n_c=d.get("n_c"), n_g=d.get("n_g"),
                             units=d.get("units"))
 
-    t = time.perf_counter()
     problem = _step("load", load, progress)
-    times["load"] = time.perf_counter() - t
-    aero = problem.aero
     rho = spec.flight.get("rho", problem.rho)
     if problem.structure is None:
         raise BuildError("load", "the data carry no structure (M, K); the ASE model needs it")
@@ -321,163 +468,238 @@ def _build(spec, out, progress, outputs) -> BuildResult:
     checked = _step("check inputs", lambda: _check_inputs(spec, problem, rho, velocities),
                     progress)
     weighting = _step("weights", lambda: _weighting(spec, problem, rho, checked), progress)
+    V_ref = spec.flight.get("reference_velocity", float(np.median(velocities)))
+    return BuildInputs(problem=problem, rho=float(rho), velocities=velocities,
+                       reference_velocity=float(V_ref), constraints=cons,
+                       sensors=tuple(checked["sensors"]),
+                       actuators=tuple(checked["actuators"]), weighting=weighting)
 
-    # 2. fit (msopt.spec.run_fit, as msopt fit and msopt compare)
+
+def fit_step(spec: BuildSpec, inputs: BuildInputs, progress):
+    """The fit of ``[fit]`` (:func:`msopt.spec.run_fit`, as ``msopt fit``); its
+    RuntimeWarnings go to ``progress``.
+
+    Parameters
+    ----------
+    spec : BuildSpec
+        Its ``fit`` (a :class:`~msopt.spec.FitSpec`) is run.
+    inputs : BuildInputs
+        Constraints, weighting and, for ``preserve_flutter``, the structure, density
+        and sweep.
+    progress : callable
+        Called with the step's name, one line per NLP start and each warning.
+
+    Returns
+    -------
+    FitResult
+    """
     def do_fit():
+        p = inputs.problem
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
-            res = run_fit(aero, spec.fit, constraints=cons, weighting=weighting,
-                          structure=problem.structure, rho=rho, velocities=velocities,
-                          progress=progress)
+            res = run_fit(p.aero, spec.fit, constraints=inputs.constraints,
+                          weighting=inputs.weighting, structure=p.structure, rho=inputs.rho,
+                          velocities=inputs.velocities, progress=progress)
         for w in caught:
             progress(f"warning: {w.message}")
         return res
 
-    t = time.perf_counter()
-    fit = _step("fit", do_fit, progress)
-    times["fit"] = time.perf_counter() - t
-    outdir.mkdir(parents=True, exist_ok=True)
-    fit.save(outdir / "fit.npz")
-    outputs["fit"] = outdir / "fit.npz"
+    return _step("fit", do_fit, progress)
 
-    # 3. flutter baseline (p-k on the table) and the reference speed
-    t = time.perf_counter()
-    methods = spec.flutter.get("methods", ["pk", "statespace"])
-    pk = None
-    if "pk" in methods:
-        pk = _step("flutter (p-k on the table)",
-                   lambda: pk_flutter(aero, problem.structure, rho, velocities,
-                                      units=aero.units), progress)
-    times["pk"] = time.perf_counter() - t
-    V_ref = spec.flight.get("reference_velocity", float(np.median(velocities)))
 
-    # 4. state-space model
-    sensors = checked["sensors"]
+def _flutter_methods(spec):
+    return spec.flutter.get("methods", ["pk", "statespace"])
 
-    def do_model():
-        return ase_model(fit, problem.structure, FlightCondition(rho, V_ref), sensors=sensors,
-                         modal_outputs=spec.model.get("modal_outputs", False),
-                         force_inputs=spec.model.get("force_inputs", False))
 
-    t = time.perf_counter()
-    model = _step("state-space model", do_model, progress)
-    model.save_npz(outdir / "model.npz")
-    model.save_mat(outdir / "model.mat")
-    outputs.update(model_npz=outdir / "model.npz", model_mat=outdir / "model.mat")
+def pk_step(spec: BuildSpec, inputs: BuildInputs, progress):
+    """The flutter baseline: p-k on the table (when ``[flutter] methods`` has it).
+
+    Parameters
+    ----------
+    spec : BuildSpec
+        Its ``[flutter] methods`` say whether p-k runs.
+    inputs : BuildInputs
+        The table, structure, density and speed sweep.
+    progress : callable
+        Called with the step's name.
+
+    Returns
+    -------
+    FlutterResult or None
+        None when p-k is not asked for.
+    """
+    if "pk" not in _flutter_methods(spec):
+        return None
+    p = inputs.problem
+    return _step("flutter (p-k on the table)",
+                 lambda: pk_flutter(p.aero, p.structure, inputs.rho, inputs.velocities,
+                                    units=p.aero.units), progress)
+
+
+def model_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
+    """The state-space model at the reference speed, and the closed loop when
+    actuators and a control law are given.
+
+    Parameters
+    ----------
+    spec : BuildSpec
+    inputs : BuildInputs
+    fit : FitResult
+    progress : callable
+
+    Returns
+    -------
+    model : ASEModel
+    closed_loop : control.StateSpace or None
+    """
+    p = inputs.problem
+    fc = FlightCondition(inputs.rho, inputs.reference_velocity)
+    model = _step("state-space model", lambda: ase_model(
+        fit, p.structure, fc, sensors=list(inputs.sensors),
+        modal_outputs=spec.model.get("modal_outputs", False),
+        force_inputs=spec.model.get("force_inputs", False)), progress)
     cl = None
     if spec.actuators or spec.control:
         def do_cl():
             if not (spec.actuators and "gains" in spec.control):
                 raise ValueError("a closed loop needs [[actuators]] and [control] gains")
-            return closed_loop(model, checked["actuators"], spec.control["gains"])
+            return closed_loop(model, list(inputs.actuators), spec.control["gains"])
 
         cl = _step("closed loop", do_cl, progress)
-        np.savez_compressed(outdir / "closed_loop.npz", A=cl.A, B=cl.B, C=cl.C, D=cl.D,
-                            state_labels=np.asarray(cl.state_labels, dtype=str),
-                            input_labels=np.asarray(cl.input_labels, dtype=str),
-                            output_labels=np.asarray(cl.output_labels, dtype=str))
-        outputs["closed_loop"] = outdir / "closed_loop.npz"
-    times["model"] = time.perf_counter() - t
+    return model, cl
 
-    # 5. checks
+
+def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict:
+    """The checks: frequency-response identity of the realization, state-space
+    flutter, and the ``[compare]`` sweep (with the p-k baseline of ``pk``).
+
+    Parameters
+    ----------
+    spec : BuildSpec
+    inputs : BuildInputs
+    fit : FitResult
+    pk : FlutterResult or None
+        The baseline (reused by the comparison's flutter check).
+    progress : callable
+
+    Returns
+    -------
+    dict
+        ``frequency_response_error``, ``statespace``, ``comparison``: the
+        :class:`BuildResult` fields of this step.
+    """
+    p = inputs.problem
+    aero = p.aero
+    rho, V_ref, velocities = inputs.rho, inputs.reference_velocity, inputs.velocities
+
     def do_checks():
         wmax = 2.0 * float(aero.k[-1]) * V_ref / aero.b
         om = np.geomspace(1e-3 * wmax, wmax, 25)
-        chk = ase_model(fit, problem.structure, FlightCondition(rho, V_ref), modal_outputs=True,
+        chk = ase_model(fit, p.structure, FlightCondition(rho, V_ref), modal_outputs=True,
                         force_inputs=True, hinge_outputs=aero.n_h > 0)
         Gc = chk.signal_response(om)
-        Gd = direct_response(lambda k: fit.evaluate([k])[0], problem.structure,
+        Gd = direct_response(lambda k: fit.evaluate([k])[0], p.structure,
                              FlightCondition(rho, V_ref), om, b=aero.b, n_s=aero.n_s,
                              n_c=aero.n_c, n_g=aero.n_g, n_h=aero.n_h, modal_outputs=True,
-                             force_inputs=True,
-                             hinge_outputs=aero.n_h > 0)
+                             force_inputs=True, hinge_outputs=aero.n_h > 0)
         return float(np.abs(Gc - Gd).max() / np.abs(Gd).max())
 
-    t = time.perf_counter()
     fr_err = _step("check: frequency-response identity", do_checks, progress)
     ss = None
-    if "statespace" in methods:
+    if "statespace" in _flutter_methods(spec):
         progress(f"flutter (state space, {velocities.size} speeds)")
         ss = _step("flutter (state space)",
                    lambda: statespace_flutter(
-                       fit, problem.structure, rho=rho, velocities=velocities, units=aero.units,
+                       fit, p.structure, rho=rho, velocities=velocities, units=aero.units,
                        callback=lambda i, n: progress(f"flutter (state space): {i}/{n}")
                        if i % 10 == 0 or i == n else None),
                    progress)
     comparison = None
     if spec.compare:
-        from .compare import compare
+        from .compare import METHODS, FlutterCheck, compare
 
         progress("compare: Roger / ALS / NLP over the lag range")
-        from .compare import METHODS, FlutterCheck
-
         c = spec.compare
         want = c.get("flutter", False) or "flutter_target" in c
         default_methods = [mth for mth in METHODS if want or mth != "nlp_preserve"]
+        check = FlutterCheck(p.structure, rho, velocities, baseline=pk) if want else None
         comparison = _step("compare", lambda: compare(
-            aero, lags=c.get("lags", [2, 4, 6, 8]), constraints=cons, weighting=weighting,
-            target=c.get("target"), methods=c.get("methods", default_methods), jobs=1,
-            fit=spec.fit,
-            flutter=FlutterCheck(problem.structure, rho, velocities) if want else None,
+            aero, lags=c.get("lags", [2, 4, 6, 8]), constraints=inputs.constraints,
+            weighting=inputs.weighting, target=c.get("target"),
+            methods=c.get("methods", default_methods), jobs=1, fit=spec.fit, flutter=check,
             flutter_target=c.get("flutter_target"),
-            callback=lambda i, n, rows: progress(f"compare: m = {rows[0]['m']} ({i}/{n})")),
+            callback=lambda i, n, rows: progress(f"compare: m = {rows[0].m} ({i}/{n})")),
             progress)
-    times["checks"] = time.perf_counter() - t
+    return {"frequency_response_error": fr_err, "statespace": ss, "comparison": comparison}
 
-    ev = model.eigenvalues()
-    summary = {
-        "title": spec.title,
-        "weighting": spec.weighting.get("method", "normalized"),
-        **({"weighting_floor": weighting.floor} if hasattr(weighting, "floor") else {}),
-        "source": str(spec.data["source"]),
-        "units": aero.units,
-        "table": {"n_k": aero.n_k, "n_rows": aero.n_rows, "n_cols": aero.n_cols,
-                  "n_s": aero.n_s, "n_c": aero.n_c, "n_g": aero.n_g, "n_h": aero.n_h,
-                  "k": [float(x) for x in aero.k], "b": aero.b, "mach": aero.mach,
-                  "rigid_modes": [aero.col_labels[i] for i in aero.rigid_modes]},
-        "constraints": fit.constraints.describe().splitlines(),
-        "fit": fit.summary() | {"als_eps_total": fit.get("als_eps_total")},
-        "model": {"reference_velocity": V_ref, "rho": rho,
-                  "dynamic_pressure": 0.5 * rho * V_ref**2, "n_states": model.n_states,
-                  "n_lag_states": model.n_lag_states, "state_labels": list(model.state_labels),
-                  "input_labels": list(model.input_labels),
-                  "output_labels": list(model.output_labels),
-                  "eigenvalues": [[float(e.real), float(e.imag)] for e in ev],
-                  "closed_loop_states": None if cl is None else int(cl.nstates)},
-        "checks": {"frequency_response_max_rel_error": fr_err},
-        "flutter": {
-            "pk": None if pk is None else pk.summary(),
-            "statespace": None if ss is None else ss.summary(),
-            "error_pct": compare_flutter(ss.first() if ss else None, pk.first() if pk else None),
-        },
-        "compare": None if comparison is None else comparison.to_dict(),
-        "times_s": times,
-        "versions": _versions(),
-    }
 
-    # 6. figures and report
+def _write_models(outdir: Path, fit, model, cl, outputs: dict) -> None:
+    """The fit, the model (.npz, .mat) and the closed loop, those that exist."""
+    outdir.mkdir(parents=True, exist_ok=True)
+    if fit is not None:
+        fit.save(outdir / "fit.npz")
+        outputs["fit"] = outdir / "fit.npz"
+    if model is not None:
+        model.save_npz(outdir / "model.npz")
+        model.save_mat(outdir / "model.mat")
+        outputs.update(model_npz=outdir / "model.npz", model_mat=outdir / "model.mat")
+    if cl is not None:
+        np.savez_compressed(outdir / "closed_loop.npz", A=cl.A, B=cl.B, C=cl.C, D=cl.D,
+                            state_labels=np.asarray(cl.state_labels, dtype=str),
+                            input_labels=np.asarray(cl.input_labels, dtype=str),
+                            output_labels=np.asarray(cl.output_labels, dtype=str))
+        outputs["closed_loop"] = outdir / "closed_loop.npz"
+
+
+def outputs_step(result: BuildResult, progress, outputs: dict | None = None,
+                 t_start: float | None = None) -> BuildResult:
+    """Write every file of a build (the only step that writes): the fit, the model
+    exports, the figures, ``summary.json`` (``result.summary``) and ``report.html``.
+
+    Parameters
+    ----------
+    result : BuildResult
+        The result of the other steps; files go to ``result.out_dir``.
+    progress : callable
+    outputs : dict, optional
+        Filled with name -> path as files are written.
+    t_start : float, optional
+        ``time.perf_counter()`` at the start of the build, for ``times_s["total"]``.
+
+    Returns
+    -------
+    BuildResult
+        ``result`` with ``outputs`` and the ``report`` and ``total`` times.
+    """
+    outputs = {} if outputs is None else outputs
+    outdir, spec = result.out_dir, result.spec
+    times = dict(result.times_s)
     t = time.perf_counter()
+    _write_models(outdir, result.fit, result.model, result.closed_loop, outputs)
     if spec.output.get("figures", True):
         from . import plotting
 
+        figs_dir = outdir / "figures"
+
         def do_figs():
             figs_dir.mkdir(exist_ok=True)
-            made = {"fit_curves": plotting.fit_curves(fit),
-                    "column_errors": plotting.column_errors(fit)}
-            if pk is not None:
-                made["vg_vf"] = plotting.vg_vf(pk, ss)
-            if ss is not None:
-                made["root_locus"] = plotting.root_locus(ss)
-            if comparison is not None:
-                made["compare"] = plotting.compare_chart(comparison)
+            made = {"fit_curves": plotting.fit_curves(result.fit),
+                    "column_errors": plotting.column_errors(result.fit)}
+            if result.pk is not None:
+                made["vg_vf"] = plotting.vg_vf(result.pk, result.statespace)
+            if result.statespace is not None:
+                made["root_locus"] = plotting.root_locus(result.statespace)
+            if result.comparison is not None:
+                made["compare"] = plotting.compare_chart(result.comparison)
             return {k: plotting.save(v, figs_dir / f"{k}.png") for k, v in made.items()}
 
         figs = _step("figures", do_figs, progress)
         outputs.update({f"figure_{k}": v for k, v in figs.items()})
     times["report"] = time.perf_counter() - t
-    times["total"] = time.perf_counter() - t_all
-    summary["times_s"] = times
-    summary["outputs"] = {k: str(v.relative_to(outdir)) for k, v in outputs.items()}
+    if t_start is not None:
+        times["total"] = time.perf_counter() - t_start
+    result = replace(result, times_s=times, outputs=dict(outputs))
+    summary = result.summary
     (outdir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
     outputs["summary"] = outdir / "summary.json"
     if spec.output.get("report", True):
@@ -485,8 +707,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
 
         outputs["report"] = _step("report", lambda: write_report(outdir, summary, outputs),
                                   progress)
-    return BuildResult(summary=summary, outputs=outputs, problem=problem, fit=fit, model=model,
-                       closed_loop=cl, pk=pk, statespace=ss, comparison=comparison)
+    return replace(result, outputs=dict(outputs))
 
 
 def _json_default(o):

@@ -250,6 +250,7 @@ def _cmd_fit(args) -> int:
         print(f"msopt: warning: {w.message}", file=sys.stderr)
     out = res.summary()
     out["source"] = str(args.source)
+    out["fit_spec"] = spec.to_dict()
     out["constraints"] = res.constraints.describe().splitlines()
     if args.out:
         target = Path(args.out)
@@ -494,8 +495,8 @@ def _cmd_build(args) -> int:
     if e.get("speed_pct") is not None:
         print(f"  model vs p-k: speed {e['speed_pct']:+.2f} %, q {e['dynamic_pressure_pct']:+.2f}"
               f" %, frequency {e['frequency_pct']:+.2f} %")
-    outdir = res.outputs["summary"].parent
-    print(f"  outputs   {outdir}/: " + ", ".join(s["outputs"].values()) + ", report.html")
+    files = [str(Path(v).relative_to(res.out_dir)) for v in res.outputs.values()]
+    print(f"  outputs   {res.out_dir}/: " + ", ".join(files))
     print(f"  time      {s['times_s']['total']:.1f} s")
     return 0
 

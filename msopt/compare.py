@@ -26,15 +26,17 @@ import time
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
+from ._records import Record
 from .aero import AeroData
 from .fit import default_roots
 from .spec import SWEPT, FitSpec, run_fit, spec_for
 
-__all__ = ["METHODS", "ComparisonResult", "FlutterCheck", "compare", "SerialExecutor"]
+__all__ = ["METHODS", "ComparisonResult", "ComparisonRow", "FlutterCheck", "compare",
+           "SerialExecutor"]
 
 METHODS = ("roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve")
 
@@ -49,11 +51,15 @@ class FlutterCheck:
     rho : float
     velocities : array_like
         Speed sweep of both flutter analyses (constant density).
+    baseline : FlutterResult, optional
+        The p-k result on the table for this structure, density and sweep when already
+        computed (``msopt build`` passes its own); default: computed by the sweep.
     """
 
     structure: object
     rho: float
     velocities: object
+    baseline: object = None
 
 
 class SerialExecutor:
@@ -95,15 +101,60 @@ def _flutter_errors(res, check, baseline):
     except ValueError as exc:  # e.g. unstable at the first speed: no comparable point
         return {"flutter_speed_pct": None, "flutter_frequency_pct": None,
                 "flutter_note": str(exc)}
-    return {"flutter_speed_pct": e["speed_pct"], "flutter_frequency_pct": e["frequency_pct"],
+    return {"flutter_speed_pct": e.speed_pct, "flutter_frequency_pct": e.frequency_pct,
             "flutter_note": "" if ss.first() else "no state-space flutter in the sweep"}
+
+
+@dataclass(frozen=True)
+class ComparisonRow(Record):
+    """One fit of a sweep (reads as a mapping too: ``row["eps_total"]``).
+
+    Attributes
+    ----------
+    m : int
+        Number of roots.
+    method : str
+        One of :data:`METHODS`.
+    n_lag_states : int
+        Lag states of the fit (Roger: ``m * min(n_rows, n_cols)``).
+    roots : tuple of float
+    eps_total : float
+        Eq. 30.
+    success : bool
+    message : str
+    max_constraint_violation : float
+    time_s : float
+        Wall time of the fit (an NLP's without its ALS start at fixed roots).
+    flutter_speed_pct, flutter_frequency_pct : float or None
+        With a flutter check: state-space flutter errors against p-k (percent).
+    flutter_note : str
+        With a flutter check: why there is no error (e.g. no flutter in the sweep).
+    """
+
+    m: int
+    method: str
+    n_lag_states: int
+    roots: tuple
+    eps_total: float
+    success: bool
+    message: str
+    max_constraint_violation: float
+    time_s: float
+    flutter_speed_pct: float | None = None
+    flutter_frequency_pct: float | None = None
+    flutter_note: str = ""
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["roots"] = list(self.roots)
+        return out
 
 
 def _row(method, res, t):
     return {
         "method": method,
         "n_lag_states": int(res.n_lag_states),
-        "roots": [float(r) for r in res.roots],
+        "roots": tuple(float(r) for r in res.roots),
         "eps_total": float(res.eps_total),
         "success": bool(res.success),
         "message": str(res.message),
@@ -152,7 +203,7 @@ def _compare_one(data, m, constraints, weighting, fit, methods, check=None, base
         row["m"] = int(m)
         if check is not None:
             row.update(_flutter_errors(f, check, baseline))
-    return rows
+    return [ComparisonRow(**row) for row in rows]
 
 
 @dataclass
@@ -161,17 +212,14 @@ class ComparisonResult:
 
     Attributes
     ----------
-    rows : list of dict
-        ``m, method, n_lag_states, roots, eps_total, success, message,
-        max_constraint_violation, time_s`` and, with a flutter check,
-        ``flutter_speed_pct, flutter_frequency_pct, flutter_note``; sorted by m then
-        method.
+    rows : list of ComparisonRow
+        Sorted by m then method.
     target : float or None
     needed : dict
         Per method, the fewest lag states reaching ``eps_total <= target`` (None if
         none in the sweep); empty without a target.
     wall_time_s : float
-    baseline : dict or None
+    baseline : FlutterCrossing or None
         The p-k flutter point on the table (with a flutter check).
     flutter_target : float or None
         Percent.
@@ -190,12 +238,13 @@ class ComparisonResult:
 
     def table(self, method: str) -> list[dict]:
         """The rows of one method, by m."""
-        return [r for r in self.rows if r["method"] == method]
+        return [r for r in self.rows if r.method == method]
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (``msopt compare --json``)."""
-        return {"rows": self.rows, "target": self.target, "needed": self.needed,
-                "wall_time_s": self.wall_time_s, "baseline": self.baseline,
+        return {"rows": [r.to_dict() for r in self.rows], "target": self.target,
+                "needed": self.needed, "wall_time_s": self.wall_time_s,
+                "baseline": None if self.baseline is None else self.baseline.to_dict(),
                 "flutter_target": self.flutter_target, "needed_flutter": self.needed_flutter}
 
 
@@ -274,7 +323,9 @@ def compare(
     if flutter is not None:
         from .flutter import pk_flutter
 
-        pk = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities)
+        pk = flutter.baseline
+        if pk is None:
+            pk = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities)
         baseline = pk.first()
         if baseline is None:
             raise ValueError("the flutter check has no p-k flutter point in its sweep")
@@ -313,12 +364,12 @@ def compare(
         if own:
             executor.shutdown()
     order = {mth: i for i, mth in enumerate(METHODS)}
-    rows.sort(key=lambda r: (r["m"], order[r["method"]]))
+    rows.sort(key=lambda r: (r.m, order[r.method]))
     needed = {}
     if target is not None:
         for mth in methods:
-            ok = [r["n_lag_states"] for r in rows if r["method"] == mth
-                  and r["eps_total"] <= target and np.isfinite(r["eps_total"])]
+            ok = [r.n_lag_states for r in rows if r.method == mth
+                  and r.eps_total <= target and np.isfinite(r.eps_total)]
             needed[mth] = min(ok) if ok else None
     needed_flutter = {}
     if flutter_target is not None:

@@ -63,14 +63,15 @@ from scipy.interpolate import CubicSpline, interp1d
 from scipy.linalg import eig, eigh
 from scipy.optimize import brentq, linear_sum_assignment
 
+from ._records import Record
 from .aero import AeroData, Structure
 from .ase import FlightCondition, ase_model, check_positive_definite
 from .fit.result import FitResult, slope_at_zero
 from .rigid import ANTISYMMETRIC_MOTIONS, SYMMETRIC_MOTIONS, motion_of, rigid_kinematics
 
 __all__ = [
-    "QInterpolator", "FlutterResult", "pk_flutter", "statespace_flutter", "divergence",
-    "compare_flutter", "NEUTRAL_TOL",
+    "QInterpolator", "FlutterResult", "FlutterCrossing", "DivergencePoint", "FlutterError",
+    "pk_flutter", "statespace_flutter", "divergence", "compare_flutter", "NEUTRAL_TOL",
 ]
 
 log = logging.getLogger(__name__)
@@ -228,9 +229,63 @@ def divergence(data: AeroData, structure: Structure, rho: float, *,
     for q in w:
         if np.isfinite(q) and abs(q.imag) <= 1e-9 * abs(q) and q.real > 0:
             q = float(q.real)
-            out.append({"speed": float(np.sqrt(2 * q / rho)), "dynamic_pressure": q,
-                        "kind": kind})
-    return sorted(out, key=lambda r: r["speed"])
+            out.append(DivergencePoint(speed=float(np.sqrt(2 * q / rho)),
+                                       dynamic_pressure=q, kind=kind))
+    return sorted(out, key=lambda r: r.speed)
+
+
+@dataclass(frozen=True)
+class FlutterCrossing(Record):
+    """One flutter point: a branch whose damping crosses zero upwards.
+
+    Attributes
+    ----------
+    speed, dynamic_pressure : float
+        Flutter speed and ``q = rho V^2 / 2`` (the data's units).
+    frequency_rad_s, frequency_hz : float
+        Frequency of the crossing.
+    k : float
+        Reduced frequency ``omega b / V``.
+    branch : int
+        Branch index (see :class:`FlutterResult`).
+    branch_name : str
+        The mode or flight-dynamics root the branch starts from.
+    mechanism : str
+        ``"flutter (modes a, b)"``, ``"body-freedom flutter (...)"``, ...
+    rigid_share : float
+        Share of the flutter mode's kinetic energy in rigid-body modes (0 for a
+        cantilever).
+    """
+
+    speed: float
+    dynamic_pressure: float
+    frequency_rad_s: float
+    frequency_hz: float
+    k: float
+    branch: int
+    branch_name: str
+    mechanism: str
+    rigid_share: float = 0.0
+
+
+@dataclass(frozen=True)
+class DivergencePoint(Record):
+    """A real root crossing zero: ``speed``, ``dynamic_pressure`` and ``kind``
+    (``"static"``, ``"free"`` in the sweep, or ``"restrained"`` rigid-body modes)."""
+
+    speed: float
+    dynamic_pressure: float
+    kind: str
+
+
+@dataclass(frozen=True)
+class FlutterError(Record):
+    """Percentage errors of a model's flutter point against a baseline,
+    ``100 (model - baseline) / baseline`` (None without both points)."""
+
+    dynamic_pressure_pct: float | None
+    speed_pct: float | None
+    frequency_pct: float | None
 
 
 @dataclass
@@ -251,12 +306,12 @@ class FlutterResult:
         rad/s.
     roots : ndarray, shape (n_v, n_branch), complex
         p-k roots or state-space eigenvalues (upper half plane and real axis).
-    flutter : list of dict
+    flutter : list of FlutterCrossing
         ``speed, dynamic_pressure, frequency_rad_s, frequency_hz, k, branch,
-        branch_name, mechanism`` sorted by speed; p-k branch j starts from the j-th
+        branch_name, mechanism, rigid_share`` sorted by speed; p-k branch j starts from the j-th
         in-vacuo mode by frequency, a state-space branch is the j-th root of the first
         point ordered by frequency.
-    divergence : list of dict
+    divergence : list of DivergencePoint
         ``speed, dynamic_pressure, kind`` sorted by speed (see the module docstring).
     units : str
     b : float
@@ -306,22 +361,25 @@ class FlutterResult:
             z = np.where(a > 0, -r.real / np.where(a > 0, a, 1.0), 0.0)
         return z
 
-    def first(self) -> dict | None:
+    def first(self) -> FlutterCrossing | None:
         """The lowest-speed flutter point, or None."""
         return self.flutter[0] if self.flutter else None
 
     def summary(self) -> dict:
         """JSON-serialisable (``msopt flutter --json``)."""
-        return {"method": self.method, "units": self.units, "flutter": self.flutter,
-                "divergence": self.divergence, "branch_names": list(self.branch_names),
+        return {"method": self.method, "units": self.units,
+                "flutter": [p.to_dict() for p in self.flutter],
+                "divergence": [d.to_dict() for d in self.divergence],
+                "branch_names": list(self.branch_names),
                 "rigid_branches": [self.branch_names[j] for j in self.rigid_branches],
                 "unstable_at_start": self.unstable_at_start}
 
 
-def _point(V, q, omega, b, branch, name="", mechanism="flutter"):
-    return {"speed": float(V), "dynamic_pressure": float(q), "frequency_rad_s": float(omega),
-            "frequency_hz": float(omega / (2 * np.pi)), "k": float(omega * b / V),
-            "branch": int(branch), "branch_name": name, "mechanism": mechanism}
+def _point(V, q, omega, b, branch, name="", mechanism="flutter", rigid_share=0.0):
+    return FlutterCrossing(speed=float(V), dynamic_pressure=float(q),
+                           frequency_rad_s=float(omega), frequency_hz=float(omega / (2 * np.pi)),
+                           k=float(omega * b / V), branch=int(branch), branch_name=name,
+                           mechanism=mechanism, rigid_share=float(rigid_share))
 
 
 def _check_inputs(data, structure, rho, velocities):
@@ -649,17 +707,17 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
                     RuntimeWarning, stacklevel=2)
             pf, phif, _ = pk.solve_branch(j, Vf, pr, fr)
             mech, share = _mechanism(names[j], phif, pk.M, data, j < len(R))
-            pt = _point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j, names[j], mech)
-            pt["rigid_share"] = share
+            pt = _point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j, names[j], mech, share)
             flutter.append((pt, phif))
     flutter.sort(key=lambda r: r[0]["speed"])
     modes = [phi for _, phi in flutter]
     flutter = [pt for pt, _ in flutter]
     if R:
-        div = [{"speed": Vd, "dynamic_pressure": 0.5 * rho * Vd**2, "kind": "free"}
+        div = [DivergencePoint(speed=float(Vd), dynamic_pressure=0.5 * rho * Vd**2,
+                               kind="free")
                for Vd in _zero_crossings(pk.n_unstable_real, fine)]
         div += divergence(data, structure, rho, interpolation=interpolation)[:1]
-        div.sort(key=lambda r: r["speed"])
+        div.sort(key=lambda r: r.speed)
     else:
         div = divergence(data, structure, rho, interpolation=interpolation)[:1]
     sel = where
@@ -897,8 +955,7 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
             ev, vv = eig_at(xf, vectors=True)
             c = int(np.argmin(np.abs(ev - lam)))
             mech, share = _mechanism(names[j], vv[:n_s, c], M, data, rigid_track[j])
-            pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, names[j], mech)
-            pt["rigid_share"] = share
+            pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, names[j], mech, share)
             flutter.append((pt, vv[:n_s, c]))
     flutter.sort(key=lambda r: (r[0]["dynamic_pressure"], r[0]["speed"]))
     modes = [phi for _, phi in flutter]
@@ -906,8 +963,8 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     div = []
     for xd in _zero_crossings(n_unstable_real, fine):
         fc = cond(xd)
-        div.append({"speed": fc.V, "dynamic_pressure": fc.q,
-                    "kind": "free" if data.rigid_modes else "static"})
+        div.append(DivergencePoint(speed=float(fc.V), dynamic_pressure=float(fc.q),
+                                   kind="free" if data.rigid_modes else "static"))
     absr = np.abs(tracks) + 1e-300
     damping = tracks.real / absr
     sel = where
@@ -920,30 +977,31 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
                          flutter_modes=modes)
 
 
-def compare_flutter(model: dict | None, baseline: dict | None) -> dict:
+def compare_flutter(model, baseline) -> FlutterError:
     """Percentage errors of a model's flutter point against a baseline (the paper's Fig. 8):
     ``100 (model - baseline) / baseline`` for q, V and omega.
 
     Parameters
     ----------
-    model : dict or None
+    model : FlutterCrossing, mapping or None
         The model's flutter point, an entry of :attr:`FlutterResult.flutter` (e.g.
-        ``statespace_flutter(...).first()``): needs ``dynamic_pressure``, ``speed`` and
-        ``frequency_rad_s``. None when the model has no flutter point.
-    baseline : dict or None
+        ``statespace_flutter(...).first()``) or a mapping with ``dynamic_pressure``,
+        ``speed`` and ``frequency_rad_s`` (e.g. read from ``summary.json``). None when
+        the model has no flutter point.
+    baseline : FlutterCrossing, mapping or None
         The reference flutter point in the same form (e.g. ``pk_flutter(...).first()``).
 
     Returns
     -------
-    dict
+    FlutterError
         ``dynamic_pressure_pct``, ``speed_pct``, ``frequency_pct`` (floats, percent);
         all None when ``model`` or ``baseline`` is None.
     """
     if model is None or baseline is None:
-        return {"dynamic_pressure_pct": None, "speed_pct": None, "frequency_pct": None}
+        return FlutterError(None, None, None)
 
     def pct(key):
         return 100.0 * (model[key] - baseline[key]) / baseline[key]
 
-    return {"dynamic_pressure_pct": pct("dynamic_pressure"), "speed_pct": pct("speed"),
-            "frequency_pct": pct("frequency_rad_s")}
+    return FlutterError(dynamic_pressure_pct=pct("dynamic_pressure"), speed_pct=pct("speed"),
+                        frequency_pct=pct("frequency_rad_s"))

@@ -385,7 +385,8 @@ def physical_weights(data: AeroData, pw: PhysicalWeighting) -> np.ndarray:
     b, V, rho = data.b, pw.V, pw.rho
     q = 0.5 * rho * V**2
     W = np.zeros(data.Q.shape)
-    s_, c_, g_ = slice(0, n_s), slice(n_s, n_s + n_c), slice(n_s + n_c, n_s + n_c + n_g)
+    part = data.partition
+    s_, c_, g_ = part.s, part.c, part.g
     Msc = s.Msc if n_c else np.zeros((n_s, 0))
     if n_c and s.Msc is None:
         raise ValueError("physical weighting of control columns needs Msc")

@@ -58,6 +58,27 @@ def test_summary_matches_references(built):
         assert key in s["versions"]
 
 
+def test_summary_json_is_the_typed_result_summary(built):
+    """summary.json is derived from the frozen BuildResult; the build's compare sweep
+    reuses the p-k baseline instead of computing it again."""
+    import dataclasses
+
+    from msopt.build import _json_default
+
+    name, out, res = built
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(res.summary, default=_json_default))
+    assert on_disk["fit_spec"]["method"] == res.spec.fit.method == res.fit.method
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.fit = None
+    first = res.pk.first()
+    assert first.speed == first["speed"] and dict(first) == first.to_dict()
+    if res.comparison is not None and res.comparison.baseline is not None:
+        assert res.comparison.baseline is first
+        row = res.comparison.rows[0]
+        assert row.eps_total == row["eps_total"] and row.to_dict()["m"] == row.m
+
+
 def test_every_output_written(built):
     name, out, res = built
     files = ["fit.npz", "model.npz", "model.mat", "summary.json", "report.html",

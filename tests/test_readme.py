@@ -29,6 +29,7 @@ def _check_spec(ns):  # run_fit with the defaults: the free-root NLP of fit_nlp 
     assert ns["res"].eps_total == pytest.approx(ns["nlp"].eps_total, rel=1e-12)
     assert ns["res"].als_eps_total == pytest.approx(0.15255, abs=5e-6)
     assert ns["spec"].free and ns["spec"].method == "nlp"
+    assert ns["msg"] == "fit max_iter = 5 applies to method nlp, not 'als'"
 
 
 def _check_custom(ns):
