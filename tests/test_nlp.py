@@ -315,6 +315,33 @@ def test_structured_hessian_equals_automatic_differentiation(name, free):
     assert a.eps_total == pytest.approx(c.eps_total, rel=1e-6)
 
 
+@pytest.mark.parametrize("free", [False, True])
+@pytest.mark.parametrize("curvature", [False, True])
+def test_structured_gauss_newton_equals_automatic_differentiation(free, curvature):
+    """hessian="gauss-newton": the block-assembled 2 J^T J (plus the constraints'
+    curvature if asked) equals CasADi's, built from the symbolic Jacobian."""
+    import casadi as ca
+
+    from msopt.fit import nlp as nlp_mod
+    from msopt.fit._common import prepare
+    from msopt.fit._hessian import StructuredHessian
+
+    p = problems.load("typical_section_flap")
+    table, W, _ = prepare(p.aero, p.constraints, "normalized")
+    roots = -np.geomspace(0.05, 1.0, 3) * p.aero.k[-1]
+    s = NLPSettings(hessian="gauss-newton", gn_constraint_curvature=curvature)
+    b = nlp_mod._Builder(p.aero, table, W, 3, None if free else roots, (), s,
+                         (-3.0 * p.aero.k[-1], -1e-3))
+    H = StructuredHessian(b, 2.0, gauss_newton=True, constraint_curvature=curvature)
+    rng = np.random.default_rng(7)
+    x, lam = rng.normal(size=b.n_x), rng.normal(size=b.g.shape[0])
+    if free:
+        x[b.slices["R"]] = roots
+    Ha = np.array(ca.DM(b._gauss_newton(2.0)(x, np.zeros(0), 0.4, lam)).full())
+    Hs = np.array(ca.DM(H(x, np.zeros(0), 0.4, lam)).full())
+    assert np.abs(Hs - Ha).max() <= 1e-12 * np.abs(Ha).max()
+
+
 def test_root_activity_and_starts_inside_the_table():
     """Roots on a bound or on the minimum gap are reported; the random starts lie within
     the tabulated non-zero reduced frequencies (HA145B: 0.001 to 1, the 1e-6 point being

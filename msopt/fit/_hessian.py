@@ -34,8 +34,13 @@ __all__ = ["StructuredHessian"]
 class StructuredHessian(ca.Callback):
     """``hess_lag`` for Ipopt: (x, p, lam_f, lam_g) -> triu of the Lagrangian Hessian."""
 
-    def __init__(self, builder, scale: float):
+    def __init__(self, builder, scale: float, *, gauss_newton: bool = False,
+                 constraint_curvature: bool = True):
         ca.Callback.__init__(self)
+        # Gauss-Newton: the objective's part is 2 J^T J (no residual curvature), and the
+        # constraints' curvature only with constraint_curvature
+        self.gn = bool(gauss_newton)
+        self.ccurv = bool(constraint_curvature) or not self.gn
         b = builder
         d = b.data
         self.n_r, self.n_c, self.m = n_r, n_c, m = b.n_r, b.n_c, b.m
@@ -174,14 +179,15 @@ class StructuredHessian(ca.Callback):
         u1 = np.einsum("tl,tl,lp->tp", self.w2, e, self.Phi1).reshape(n_r, n_c, m)
         u2 = np.einsum("tl,tl,lp->tp", self.w2, e, self.Phi2)
         RR = f * np.einsum("tp,tq,tpq->pq", vt, vt, self.P11)
-        RR[np.arange(m), np.arange(m)] += f * np.einsum("tp,tp->p", vt, u2)
         # D_iq r_p: sum_j v_p P10[p, q] E_qj (+ delta_pq sum_j E_pj u1_p)
         DR = f * np.einsum("ijp,ijpq,qj->iqp", v, self.P10, E)
         ER = f * np.einsum("ijp,ijpq,iq->qjp", v, self.P10, D)
         ar = np.arange(m)
-        DR[:, ar, ar] += f * np.einsum("pj,ijp->ip", E, u1)
-        ER[ar, :, ar] += f * np.einsum("ip,ijp->pj", D, u1)
-        if self.ci.size:
+        if not self.gn:
+            RR[ar, ar] += f * np.einsum("tp,tp->p", vt, u2)
+            DR[:, ar, ar] += f * np.einsum("pj,ijp->ip", E, u1)
+            ER[ar, :, ar] += f * np.einsum("ip,ijp->pj", D, u1)
+        if self.ci.size and self.ccurv:
             lc = lam[self.cg] * self.cw
             ph1 = self.Phi1c[self.cl]  # (n_con, m)
             ph2 = self.Phi2c[self.cl]
@@ -259,7 +265,7 @@ class StructuredHessian(ca.Callback):
         P = self.P
         DD = np.einsum("ijpq,pj,qj->ipq", P, E, E)
         EE = np.einsum("ijpq,ip,iq->jpq", P, D, D)
-        gl = lam[self.g_gauge]
+        gl = lam[self.g_gauge] if self.ccurv else np.zeros(m)
         idx = np.arange(m)
         DD = f * DD
         EE = f * EE
@@ -269,8 +275,8 @@ class StructuredHessian(ca.Callback):
         parts.append(DD[:, pu, qu].ravel())
         parts.append(EE[:, pu, qu].ravel())
         DE = f * np.einsum("ijpq,iq,pj->ipqj", P, D, E)
-        diag = f * u  # (n_r, n_c, m)
-        if self.ci.size:
+        diag = np.zeros_like(u) if self.gn else f * u  # (n_r, n_c, m)
+        if self.ci.size and self.ccurv:
             np.add.at(diag, (self.ci, self.cj),
                       (lam[self.cg] * self.cw)[:, None] * self.Phic[self.cl])
         DE[:, idx, idx, :] += diag.transpose(0, 2, 1)

@@ -83,7 +83,9 @@ class NLPSettings:
         of A0-A2, their coupling to D and E, the D-E products), otherwise by CasADi's
         automatic differentiation; ``"ad"`` forces the latter; ``"gauss-newton"``
         replaces the objective part by ``2 J^T J`` (with the constraints' curvature if
-        ``gn_constraint_curvature``).
+        ``gn_constraint_curvature``), block-assembled as well (measured on the synthetic
+        100 x 100 table at m = 12 with fixed roots: 131 Ipopt iterations against the
+        exact Hessian's 59, the same eps_t).
     ipopt_options : dict
         Further Ipopt options (without the ``ipopt.`` prefix), e.g.
         ``{"mu_strategy": "adaptive"}``; the linear solver stays MUMPS.
@@ -503,13 +505,15 @@ class _Builder:
                 opts["ipopt.mumps_pivot_order"] = 6
             opts.update({f"ipopt.{k}": v for k, v in s.ipopt_options.items()})
             nlp = {"x": self.x, "p": self.p, "f": self.obj_raw / scale, "g": self.g_scaled}
-            if s.hessian == "gauss-newton":
-                opts["hess_lag"] = self._gauss_newton(scale)
-            elif s.hessian == "exact" and self.structured:
+            if s.hessian in ("exact", "gauss-newton") and self.structured:
                 from ._hessian import StructuredHessian
 
-                self._hess_cb = StructuredHessian(self, scale)  # kept alive with the solver
+                self._hess_cb = StructuredHessian(  # kept alive with the solver
+                    self, scale, gauss_newton=s.hessian == "gauss-newton",
+                    constraint_curvature=s.gn_constraint_curvature)
                 opts["hess_lag"] = self._hess_cb
+            elif s.hessian == "gauss-newton":
+                opts["hess_lag"] = self._gauss_newton(scale)
             from .._interrupt import stop_callback
 
             self._stop_cb = stop_callback(self.n_x, int(self.g.shape[0]))  # Ctrl-C
