@@ -120,7 +120,7 @@ def test_nlp_fit_keeps_its_solver_records_through_save_and_load(tmp_path):
     residuals, root bounds and root activity."""
     import json
 
-    from msopt.fit import A2Bound, fit_nlp, fit_roger
+    from msopt.fit import A2Bound, SolverStats, StartRecord, fit_nlp, fit_roger
 
     p = problems.load("typical_section")
     res = fit_nlp(p.aero, lags=2, free_roots=True, starts=2, seed=3, extra=[A2Bound(50.0)])
@@ -128,7 +128,10 @@ def test_nlp_fit_keeps_its_solver_records_through_save_and_load(tmp_path):
     for key in ("solver_status", "ipopt", "starts", "warm_start_eps", "extra_violations",
                 "free_roots", "best_start", "root_activity", "root_bounds"):
         assert key in res
-        assert json.dumps(back[key]) == json.dumps(res[key]), key
+        assert back[key] == res[key], key
+    assert isinstance(back.ipopt, SolverStats) and back.ipopt.iterations == res.nit
+    assert all(isinstance(r, StartRecord) for r in back.starts)
+    assert json.dumps(back.summary()) == json.dumps(res.summary())
     assert back.root_bounds == res.root_bounds and isinstance(back.root_bounds, tuple)
     assert len(back.starts) == 2 and back.summary() == res.summary()
     rog = fit_roger(p.aero, roots=[-0.2, -0.8])

@@ -13,12 +13,20 @@ from .custom import (
     SymbolicApproximation,
 )
 from .nlp import NLPSettings, default_root_bounds, fit_nlp, root_activity
-from .result import FitResult, evaluate_approximation, fit_errors, slope_at_zero
+from .result import (
+    FitResult,
+    SolverStats,
+    StartRecord,
+    evaluate_approximation,
+    fit_errors,
+    slope_at_zero,
+)
 from .roger import fit_roger
 
 __all__ = [
     "FitResult", "fit_als", "fit_roger", "fit_nlp", "NLPSettings", "default_D", "initial_D",
     "default_roots", "default_root_bounds", "check_roots", "evaluate_approximation",
     "fit_errors", "slope_at_zero", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
-    "SymbolicApproximation", "root_activity", "FlutterPoint", "PreserveFlutter",
+    "SymbolicApproximation", "root_activity", "FlutterPoint", "PreserveFlutter", "StartRecord",
+    "SolverStats",
 ]

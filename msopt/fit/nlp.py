@@ -53,7 +53,7 @@ from .custom import (
     SymbolicApproximation,
     term_mask,
 )
-from .result import FitResult, finish_result
+from .result import FitResult, SolverStats, StartRecord, finish_result
 
 __all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots",
            "root_activity"]
@@ -745,8 +745,9 @@ def fit_nlp(
     -------
     FitResult
         ``method = "nlp"``, plus ``solver_status`` (Ipopt's return status),
-        ``ipopt`` (status, iterations, objective, constraint violation, wall time),
-        ``starts`` (one record per start), ``extra_violations``, ``warm_start_eps``
+        ``ipopt`` (a :class:`~msopt.fit.SolverStats`: status, iterations, objective,
+        constraint violation, wall time), ``starts`` (one
+        :class:`~msopt.fit.StartRecord` per start), ``extra_violations``, ``warm_start_eps``
         and, with free roots, ``root_bounds`` and ``root_activity`` (per root the
         bound or gap constraints it sits on, or ``"free"``: see
         :func:`root_activity`). ``success`` is False when Ipopt failed or the point is
@@ -860,18 +861,12 @@ def fit_nlp(
                 x, eps, viol = xp, eps_p, vp
         status = str(stats.get("return_status", "unknown"))
         ok = bool(stats.get("success", False))
-        rec = {
-            "start": s_idx,
-            "initial_roots": [float(v) for v in rs],
-            "warm_start_eps": float(ws.eps_total),
-            "eps_total": eps,
-            "roots": [float(v) for v in builder.unpack(x)[2]],
-            "status": status,
-            "success": ok,
-            "iterations": int(stats.get("iter_count", 0)),
-            "constraint_violation": viol,
-            "time_s": time.perf_counter() - ts,
-        }
+        rec = StartRecord(
+            start=int(s_idx), initial_roots=rs, warm_start_eps=float(ws.eps_total),
+            eps_total=float(eps), roots=builder.unpack(x)[2], status=str(status),
+            success=bool(ok), iterations=int(stats.get("iter_count", 0)),
+            constraint_violation=float(viol), time_s=time.perf_counter() - ts,
+        )
         records.append(rec)
         if callback is not None:
             callback(s_idx, len(start_roots), rec)
@@ -913,17 +908,15 @@ def fit_nlp(
         )
     if not best["ok"]:
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
-    ipopt = {
-        "status": best["status"],
-        "iterations": int(st.get("iter_count", 0)),
-        "objective": best["eps"] ** 2,
-        "constraint_violation": best["viol"],
-        "time_s": float(records[best["start"]]["time_s"]),  # ALS warm start and Ipopt
-    }
+    ipopt = SolverStats(
+        status=str(best["status"]), iterations=int(st.get("iter_count", 0)),
+        objective=float(best["eps"]) ** 2, constraint_violation=float(best["viol"]),
+        time_s=float(records[best["start"]].time_s),  # ALS warm start and Ipopt
+    )
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=A0, A1=A1, A2=A2, D=D, E=E, R=R,
         roots=R, method="nlp", history=[], success=best["ok"], message=msg,
-        nit=ipopt["iterations"], time_s=time.perf_counter() - t0, status=best["status"],
+        nit=ipopt.iterations, time_s=time.perf_counter() - t0, status=best["status"],
         solver_status=best["status"], ipopt=ipopt, starts=records,
         extra_violations=best["extra_v"], warm_start_eps=float(best["ws"].eps_total),
         free_roots=bool(free_roots), best_start=int(best["start"]),

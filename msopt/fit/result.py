@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import OptimizeResult
 
+from .._records import Record
 from ..aero import AeroData
 from ..constraints import ConstraintTable
 
-__all__ = ["FitResult", "evaluate_approximation", "fit_errors", "constraint_violations",
-           "slope_at_zero"]
+__all__ = ["FitResult", "StartRecord", "SolverStats", "evaluate_approximation", "fit_errors",
+           "constraint_violations", "slope_at_zero"]
 
 
 def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
@@ -147,8 +149,80 @@ _RECORDS = ("solver_status", "ipopt", "starts", "warm_start_eps", "extra_violati
             "free_roots", "best_start", "root_activity", "root_bounds", "realization")
 
 
+@dataclass(frozen=True)
+class StartRecord(Record):
+    """One start of a joint NLP fit (:func:`~msopt.fit.fit_nlp`); reads as a mapping too.
+
+    Attributes
+    ----------
+    start : int
+        Index of the start (0: the given or default roots; then the seeded random ones).
+    initial_roots : tuple of float
+    warm_start_eps : float
+        eps_t of the start's ALS warm start.
+    eps_total : float
+        eps_t where Ipopt stopped (Eq. 30).
+    roots : tuple of float
+        The roots where Ipopt stopped.
+    status : str
+        Ipopt's return status.
+    success : bool
+    iterations : int
+        Ipopt iterations.
+    constraint_violation : float
+        Largest constraint violation where Ipopt stopped.
+    time_s : float
+        Wall time of the start (ALS warm start and Ipopt).
+    """
+
+    start: int
+    initial_roots: tuple
+    warm_start_eps: float
+    eps_total: float
+    roots: tuple
+    status: str
+    success: bool
+    iterations: int
+    constraint_violation: float
+    time_s: float
+
+    def __post_init__(self) -> None:
+        for name in ("initial_roots", "roots"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["initial_roots"], out["roots"] = list(self.initial_roots), list(self.roots)
+        return out
+
+
+@dataclass(frozen=True)
+class SolverStats(Record):
+    """Ipopt's statistics of the start a joint NLP fit kept; reads as a mapping too.
+
+    Attributes
+    ----------
+    status : str
+        Ipopt's return status.
+    iterations : int
+    objective : float
+        eps_t squared at the result.
+    constraint_violation : float
+    time_s : float
+        Wall time of that start (ALS warm start and Ipopt).
+    """
+
+    status: str
+    iterations: int
+    objective: float
+    constraint_violation: float
+    time_s: float
+
+
 def _plain(v):
     """A JSON-ready copy of a record (numpy scalars and arrays to Python values)."""
+    if isinstance(v, Record):
+        return _plain(v.to_dict())
     if isinstance(v, dict):
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
@@ -236,7 +310,7 @@ class FitResult(OptimizeResult):
             "roots": [float(r) for r in self.roots],
             "root_activity": list(self.get("root_activity", [])),
             "solver_status": self.get("solver_status"),  # NLP only, else None
-            "starts": self.get("starts"),
+            "starts": _plain(self.get("starts")),
             "warm_start_eps": self.get("warm_start_eps"),
             "extra_violations": {k: float(v) for k, v in self.get("extra_violations",
                                                                   {}).items()},
@@ -301,8 +375,12 @@ class FitResult(OptimizeResult):
         res.update({k: v for k, v in meta.items() if k not in ("extra", "records")})
         res["extra"] = meta.get("extra", {})
         records = meta.get("records", {})
-        if "root_bounds" in records:
+        if "root_bounds" in records and records["root_bounds"] is not None:
             records["root_bounds"] = tuple(records["root_bounds"])
+        if isinstance(records.get("ipopt"), dict):
+            records["ipopt"] = SolverStats(**records["ipopt"])
+        if isinstance(records.get("starts"), list):
+            records["starts"] = [StartRecord(**r) for r in records["starts"]]
         res.update(records)
         res["constraints"] = ConstraintTable.from_arrays(
             {k[4:]: v for k, v in z.items() if k.startswith("con_")}
