@@ -237,7 +237,7 @@ def _weighting(spec: BuildSpec, problem, rho, checked):
     w = spec.weighting
     if w.get("method", "normalized") != "physical":
         return w.get("method", "normalized")
-    from .weights import PhysicalWeighting, physical_weights, static_control_law
+    from .weights import PhysicalWeighting, static_control_law
 
     d = problem.aero
     law = sens = None
@@ -255,7 +255,7 @@ def _weighting(spec: BuildSpec, problem, rho, checked):
                            **({"floor": w["floor"]} if "floor" in w else {}))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
-        physical_weights(d, pw)  # fail here, in the "weights" step, on bad inputs
+        pw.weights(d)  # fail here, in the "weights" step, on bad inputs (and kept)
     for w_ in caught:
         log.warning("%s", w_.message)
     return pw

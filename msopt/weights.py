@@ -143,7 +143,7 @@ def make_weights(data: AeroData, weighting) -> tuple[np.ndarray, str]:
         fail :func:`check_weights`.
     """
     if isinstance(weighting, PhysicalWeighting):
-        return check_weights(data, physical_weights(data, weighting)), "physical"
+        return check_weights(data, weighting.weights(data)), "physical"
     if isinstance(weighting, str):
         key = weighting.lower()
         if key == "none":
@@ -313,9 +313,35 @@ class PhysicalWeighting:
         self.scale_length = scale_length
         self.intensity = float(intensity)
 
+    def _key(self):
+        """The settings the weights depend on (a changed attribute is a new key)."""
+        sens = None if self.sensors is None else self.sensors.tobytes()
+        gp = None if self.gust_points is None else self.gust_points.tobytes()
+        return (id(self.structure), self.rho, self.V, sens, id(self.control_law), gp,
+                self.scale_length, self.intensity, self.floor)
+
     def weights(self, data: AeroData) -> np.ndarray:
-        """The weight array ``W[n_k, n_rows, n_cols]`` for ``data``."""
-        return physical_weights(data, self)
+        """The weight array ``W[n_k, n_rows, n_cols]`` for ``data`` (computed once per
+        table and settings: a build, its fits and a comparison sweep share it).
+
+        Parameters
+        ----------
+        data : AeroData
+            The table (its partition, k, b and the structure's modes must agree).
+
+        Returns
+        -------
+        ndarray, shape (n_k, n_rows, n_cols)
+            A read-only array.
+        """
+        cache = getattr(self, "_cache", None)
+        key = self._key()
+        if cache is not None and cache[0] is data and cache[1] == key:
+            return cache[2]
+        W = physical_weights(data, self)
+        W.setflags(write=False)
+        self._cache = (data, key, W)
+        return W
 
 
 def static_control_law(gains, *, actuators=(), sensor_kinds=(), min_gain: float | None = None):

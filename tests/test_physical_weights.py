@@ -37,6 +37,25 @@ def test_each_group_peaks_at_one():
     assert (W[:, :, 2] * np.abs(pg.aero.Q[:, :, 2])).max() == pytest.approx(1.0, abs=1e-14)
 
 
+def test_weights_computed_once_per_table_and_settings():
+    """PhysicalWeighting.weights caches the array for the same table and settings (a
+    build's fits and its sweep share it) and recomputes when a setting changes."""
+    k = np.array([0.0, 1.0])
+    Q = np.zeros((2, 2, 2), complex)
+    Q[0] = [[1.0, 2.0], [0.5, 1.0]]
+    d = AeroData(k, Q, b=1.0)
+    pw = PhysicalWeighting(Structure(M=np.eye(2), K=np.array([[10.0, 1.0], [1.0, 20.0]])),
+                           rho=2.0, V=1.0)
+    W = pw.weights(d)
+    assert pw.weights(d) is W and not W.flags.writeable
+    np.testing.assert_array_equal(W, physical_weights(d, pw))
+    pw.V = 2.0
+    W2 = pw.weights(d)
+    assert W2 is not W
+    np.testing.assert_array_equal(W2, physical_weights(d, pw))
+    assert pw.weights(AeroData(k, Q.copy(), b=1.0)) is not W2  # another table
+
+
 def test_hand_computed_two_by_two_eq35():
     """Eq. 35 by hand: W_ij = |C^-1|_ji with C = K - q Q at k = 0 (no inertia there)."""
     k = np.array([0.0, 1.0])
