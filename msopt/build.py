@@ -35,7 +35,15 @@ from pathlib import Path
 import numpy as np
 
 from ._version import __version__
-from .ase import Actuator, FlightCondition, Sensor, ase_model, closed_loop, direct_response
+from .ase import (
+    Actuator,
+    FlightCondition,
+    Sensor,
+    SpeedSweep,
+    ase_model,
+    closed_loop,
+    direct_response,
+)
 from .constraints import Constraints, TermSpec
 from .flutter import compare_flutter, pk_flutter, statespace_flutter
 from .io import load_problem
@@ -59,17 +67,32 @@ class BuildError(RuntimeError):
 
 @dataclass(frozen=True)
 class BuildInputs:
-    """The checked inputs of a build (the ``load`` step): the problem, the flight
-    condition and sweep, constraints, sensors, actuators and weighting."""
+    """The checked inputs of a build (the ``load`` step): the problem, the speed sweep of
+    both flutter analyses, the model's flight condition (the reference speed at the
+    sweep's density), constraints, sensors, actuators and weighting."""
 
     problem: object
-    rho: float
-    velocities: np.ndarray
-    reference_velocity: float
+    sweep: SpeedSweep
+    flight: FlightCondition
     constraints: Constraints
     sensors: tuple
     actuators: tuple
     weighting: object
+
+    @property
+    def rho(self) -> float:
+        """Air density of the sweep and of the model."""
+        return self.sweep.rho
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Speeds of the flutter sweep."""
+        return self.sweep.velocities
+
+    @property
+    def reference_velocity(self) -> float:
+        """Speed of the state-space model (``flight.V``)."""
+        return self.flight.V
 
 
 @dataclass(frozen=True)
@@ -249,7 +272,8 @@ def _weighting(spec: BuildSpec, problem, rho, checked):
         law = static_control_law(spec.control["gains"], actuators=checked["actuators"],
                                  sensor_kinds=[x.kind for x in checked["sensors"]],
                                  min_gain=w.get("min_gain"))
-    pw = PhysicalWeighting(problem.structure, rho=rho, V=w["velocity"], sensors=sens,
+    pw = PhysicalWeighting(problem.structure, flight=FlightCondition(rho, w["velocity"]),
+                           sensors=sens,
                            control_law=law, gust_points=w.get("gust_points"),
                            scale_length=w.get("scale_length"),
                            **({"floor": w["floor"]} if "floor" in w else {}))
@@ -468,9 +492,10 @@ def load_step(spec: BuildSpec, progress) -> BuildInputs:
     checked = _step("check inputs", lambda: _check_inputs(spec, problem, rho, velocities),
                     progress)
     weighting = _step("weights", lambda: _weighting(spec, problem, rho, checked), progress)
-    V_ref = spec.flight.get("reference_velocity", float(np.median(velocities)))
-    return BuildInputs(problem=problem, rho=float(rho), velocities=velocities,
-                       reference_velocity=float(V_ref), constraints=cons,
+    sweep = SpeedSweep(rho, velocities)
+    flight = (sweep.at(spec.flight["reference_velocity"])
+              if "reference_velocity" in spec.flight else sweep.median)
+    return BuildInputs(problem=problem, sweep=sweep, flight=flight, constraints=cons,
                        sensors=tuple(checked["sensors"]),
                        actuators=tuple(checked["actuators"]), weighting=weighting)
 
@@ -532,7 +557,7 @@ def pk_step(spec: BuildSpec, inputs: BuildInputs, progress):
         return None
     p = inputs.problem
     return _step("flutter (p-k on the table)",
-                 lambda: pk_flutter(p.aero, p.structure, inputs.rho, inputs.velocities,
+                 lambda: pk_flutter(p.aero, p.structure, sweep=inputs.sweep,
                                     units=p.aero.units), progress)
 
 
@@ -553,9 +578,8 @@ def model_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
     closed_loop : control.StateSpace or None
     """
     p = inputs.problem
-    fc = FlightCondition(inputs.rho, inputs.reference_velocity)
     model = _step("state-space model", lambda: ase_model(
-        fit, p.structure, fc, sensors=list(inputs.sensors),
+        fit, p.structure, inputs.flight, sensors=list(inputs.sensors),
         modal_outputs=spec.model.get("modal_outputs", False),
         force_inputs=spec.model.get("force_inputs", False)), progress)
     cl = None
@@ -590,16 +614,16 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
     """
     p = inputs.problem
     aero = p.aero
-    rho, V_ref, velocities = inputs.rho, inputs.reference_velocity, inputs.velocities
+    fc, velocities = inputs.flight, inputs.velocities
 
     def do_checks():
-        wmax = 2.0 * float(aero.k[-1]) * V_ref / aero.b
+        wmax = 2.0 * float(aero.k[-1]) * fc.V / aero.b
         om = np.geomspace(1e-3 * wmax, wmax, 25)
-        chk = ase_model(fit, p.structure, FlightCondition(rho, V_ref), modal_outputs=True,
+        chk = ase_model(fit, p.structure, fc, modal_outputs=True,
                         force_inputs=True, hinge_outputs=aero.n_h > 0)
         Gc = chk.signal_response(om)
         Gd = direct_response(lambda k: fit.evaluate([k])[0], p.structure,
-                             FlightCondition(rho, V_ref), om, b=aero.b, n_s=aero.n_s,
+                             fc, om, b=aero.b, n_s=aero.n_s,
                              n_c=aero.n_c, n_g=aero.n_g, n_h=aero.n_h, modal_outputs=True,
                              force_inputs=True, hinge_outputs=aero.n_h > 0)
         return float(np.abs(Gc - Gd).max() / np.abs(Gd).max())
@@ -610,7 +634,7 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
         progress(f"flutter (state space, {velocities.size} speeds)")
         ss = _step("flutter (state space)",
                    lambda: statespace_flutter(
-                       fit, p.structure, rho=rho, velocities=velocities, units=aero.units,
+                       fit, p.structure, sweep=inputs.sweep, units=aero.units,
                        callback=lambda i, n: progress(f"flutter (state space): {i}/{n}")
                        if i % 10 == 0 or i == n else None),
                    progress)
@@ -622,7 +646,8 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
         c = spec.compare
         want = c.get("flutter", False) or "flutter_target" in c
         default_methods = [mth for mth in METHODS if want or mth != "nlp_preserve"]
-        check = FlutterCheck(p.structure, rho, velocities, baseline=pk) if want else None
+        check = (FlutterCheck(p.structure, inputs.rho, velocities, baseline=pk) if want
+                 else None)
         comparison = _step("compare", lambda: compare(
             aero, lags=c.get("lags", [2, 4, 6, 8]), constraints=inputs.constraints,
             weighting=inputs.weighting, target=c.get("target"),

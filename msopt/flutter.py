@@ -65,7 +65,7 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from ._records import Record
 from .aero import AeroData, Structure
-from .ase import FlightCondition, ase_model, check_positive_definite
+from .ase import FlightCondition, SpeedSweep, ase_model, check_positive_definite
 from .fit.result import FitResult, slope_at_zero
 from .rigid import ANTISYMMETRIC_MOTIONS, SYMMETRIC_MOTIONS, motion_of, rigid_kinematics
 
@@ -614,9 +614,21 @@ def _mechanism(name, phi, M, data, rigid_branch):
     return f"flutter (modes {', '.join(top)})", share
 
 
-def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
-               interpolation: str = "cubic", units: str = "",
-               neutral_tol: float = NEUTRAL_TOL, max_step: float = MAX_STEP) -> FlutterResult:
+def _sweep(rho, velocities, sweep):
+    """(rho, velocities) of a SpeedSweep or of the two given values."""
+    if sweep is None:
+        return rho, velocities
+    if not isinstance(sweep, SpeedSweep):
+        raise TypeError(f"sweep must be a SpeedSweep, got {type(sweep).__name__}")
+    if rho is not None or velocities is not None:
+        raise ValueError("give sweep or rho and velocities, not both")
+    return sweep.rho, sweep.velocities
+
+
+def pk_flutter(data: AeroData, structure: Structure, rho: float | None = None, velocities=None,
+               *, sweep: SpeedSweep | None = None, interpolation: str = "cubic",
+               units: str = "", neutral_tol: float = NEUTRAL_TOL,
+               max_step: float = MAX_STEP) -> FlutterResult:
     """p-k flutter analysis on the tabulated forces (see the module docstring).
 
     Parameters
@@ -628,6 +640,8 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
     velocities : array_like
         Increasing airspeeds; the first must be stable. Any spacing: the branches are
         continued with internal steps of at most ``max_step``.
+    sweep : SpeedSweep, optional
+        The density and speeds as one value, instead of ``rho`` and ``velocities``.
     interpolation : {"cubic", "linear"}
     units : str
         Unit system, for reports.
@@ -646,6 +660,7 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float, velocities, *,
         Missing structure or rho, mismatched sizes, a mass matrix that is not positive
         definite, a first speed that is already unstable.
     """
+    rho, velocities = _sweep(rho, velocities, sweep)
     v = _check_inputs(data, structure, rho, velocities)
     rho = float(rho)
     if not 0 < max_step <= 0.5:
@@ -765,7 +780,8 @@ def _diagnose(lam, vec, fit, structure, fc, tol):
 
 def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | None = None,
                        velocities=None, V: float | None = None, dynamic_pressures=None,
-                       units: str = "", callback=None, neutral_tol: float = NEUTRAL_TOL,
+                       sweep: SpeedSweep | None = None, units: str = "", callback=None,
+                       neutral_tol: float = NEUTRAL_TOL,
                        max_step: float = MAX_STEP) -> FlutterResult:
     """Eigenvalues of the state-space model over a sweep, and their crossings.
 
@@ -780,6 +796,8 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
         Constant-density sweep.
     V, dynamic_pressures : float, array_like
         Constant-speed sweep.
+    sweep : SpeedSweep, optional
+        The constant-density sweep as one value, instead of ``rho`` and ``velocities``.
     units : str
     callback : callable, optional
         Called as ``callback(i, n_points)`` after each requested point of the sweep.
@@ -804,6 +822,7 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
         first point (flutter below the sweep: start it lower).
     """
     data = fit.data
+    rho, velocities = _sweep(rho, velocities, sweep)
     if structure is None:
         raise ValueError("flutter needs the structure (M, K): none given")
     if (rho is None) == (V is None):

@@ -253,6 +253,8 @@ class PhysicalWeighting:
         ``M, B, K`` (and ``Msc``, ``Mcc`` with control columns / hinge rows).
     rho, V : float
         Nominal density and speed (the paper: V = 5400 in/s, q = 1.39 psi).
+    flight : msopt.ase.FlightCondition, optional
+        The nominal condition as one value, instead of ``rho`` and ``V``.
     sensors : array_like, shape (n_sensors, n_s), optional
         Sensor mode shapes ``Psi_m`` (displacement shapes; put the measurement type in
         the control law) for the Q_sc weights (Eq. 39).
@@ -295,9 +297,17 @@ class PhysicalWeighting:
     :func:`static_control_law` does when asked (``min_gain``).
     """
 
-    def __init__(self, structure, *, rho: float, V: float, sensors=None, control_law=None,
-                 gust_points=None, scale_length: float | None = None, intensity: float = 1.0,
+    def __init__(self, structure, *, rho: float | None = None, V: float | None = None,
+                 flight=None, sensors=None, control_law=None, gust_points=None,
+                 scale_length: float | None = None, intensity: float = 1.0,
                  floor: float = FLOOR):
+        if flight is not None:
+            if rho is not None or V is not None:
+                raise ValueError("physical weighting: give flight or rho and V, not both")
+            rho, V = flight.rho, flight.V
+        if rho is None or V is None:
+            raise ValueError("physical weighting needs the nominal condition: rho and V (or "
+                             "flight)")
         for name, v in (("rho", rho), ("V", V)):
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"physical weighting: {name} must be positive, got {v!r}")

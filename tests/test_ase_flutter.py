@@ -304,3 +304,36 @@ def test_closed_loop_with_lti_controller_and_hinge_feedback():
                            np.sort_complex(np.linalg.eigvals(cl.A)))
     with pytest.raises(ValueError, match=r"need 1 actuators"):
         closed_loop(model, [act, act], K)
+
+
+def test_one_speed_sweep_type_for_both_flutter_methods_and_the_weights():
+    """SpeedSweep / FlightCondition stand for (rho, velocities) / (rho, V) in p-k, the
+    state-space sweep and physical weighting, with the same results (invariant)."""
+    from msopt.ase import FlightCondition, SpeedSweep
+    from msopt.fit import fit_nlp
+    from msopt.flutter import pk_flutter, statespace_flutter
+    from msopt.weights import PhysicalWeighting
+
+    p = problems.load("typical_section")
+    v = np.linspace(50.0, 250.0, 21)
+    sweep = SpeedSweep(p.rho, v)
+    a = pk_flutter(p.aero, p.structure, p.rho, v)
+    b = pk_flutter(p.aero, p.structure, sweep=sweep)
+    assert a.first() == b.first() and np.array_equal(a.roots, b.roots)
+    fit = fit_nlp(p.aero, lags=3, constraints=p.constraints, free_roots=True)
+    c = statespace_flutter(fit, p.structure, rho=p.rho, velocities=v)
+    d = statespace_flutter(fit, p.structure, sweep=sweep)
+    assert c.first() == d.first()
+    gp = [[1.0, 0.0]]  # the Sears gust column's response point: plunge
+    w1 = PhysicalWeighting(p.structure, rho=p.rho, V=150.0, gust_points=gp).weights(p.aero)
+    w2 = PhysicalWeighting(p.structure, flight=FlightCondition(p.rho, 150.0),
+                           gust_points=gp).weights(p.aero)
+    np.testing.assert_array_equal(w1, w2)
+    np.testing.assert_allclose(sweep.dynamic_pressures, 0.5 * p.rho * v**2)
+    assert sweep.median.V == 150.0
+    with pytest.raises(ValueError, match="give sweep or rho and velocities, not both"):
+        pk_flutter(p.aero, p.structure, p.rho, v, sweep=sweep)
+    with pytest.raises(ValueError, match="velocities must be at least 2 increasing"):
+        SpeedSweep(p.rho, [100.0, 90.0])
+    with pytest.raises(ValueError, match="rho must be positive"):
+        SpeedSweep(-1.0, v)
