@@ -9,7 +9,7 @@ problem file make it), and :func:`build` (the ``msopt build`` job).
 
 from ._version import __version__
 from .aero import AeroData, Problem, Structure
-from .ase import ase_model, closed_loop
+from .ase import FlightCondition, SpeedSweep, ase_model, closed_loop
 from .build import build
 from .constraints import INHERIT, Constraints, ConstraintTable, TermSpec
 from .fit import FitResult, fit_als, fit_nlp, fit_roger
@@ -23,5 +23,5 @@ __all__ = [
     "FitResult", "fit_als", "fit_nlp", "fit_roger", "ase_model", "closed_loop", "pk_flutter",
     "statespace_flutter", "build", "load_problem", "read_npz", "read_op4", "write_npz",
     "normalized_weights", "uniform_weights", "weighted_magnitudes", "FitSpec", "run_fit",
-    "__version__",
+    "FlightCondition", "SpeedSweep", "__version__",
 ]
