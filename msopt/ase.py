@@ -47,141 +47,23 @@ Sensors (Eq. 15-16): ``y = Psi xi``, ``Psi xi'`` or ``Psi xi''`` (the last throu
 from __future__ import annotations
 
 import os
-import typing
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
 from .aero import Structure, partition
+from .devices import SENSOR_KINDS, Actuator, Sensor, SensorKind
 from .fit.result import FitResult
+from .flight import FlightCondition, SpeedSweep
 
+# FlightCondition, SpeedSweep (msopt.flight), Sensor, SensorKind and Actuator
+# (msopt.devices) are defined beside this module and importable from it
 __all__ = [
-    "FlightCondition", "SpeedSweep", "Sensor", "SensorKind", "ASEModel", "Actuator",
-    "ase_model", "closed_loop", "direct_response", "check_positive_definite",
+    "FlightCondition", "SpeedSweep", "Sensor", "SensorKind", "SENSOR_KINDS", "ASEModel",
+    "Actuator", "ase_model", "closed_loop", "direct_response", "check_positive_definite",
 ]
-
-SensorKind = Literal["displacement", "velocity", "acceleration"]
-SENSOR_KINDS: tuple[str, ...] = typing.get_args(SensorKind)
-
-
-@dataclass(frozen=True)
-class FlightCondition:
-    """Air density and true airspeed (units of the data); ``q = rho V^2 / 2``."""
-
-    rho: float
-    V: float
-
-    def __post_init__(self) -> None:
-        for name in ("rho", "V"):
-            v = getattr(self, name)
-            try:
-                v = float(v)
-            except (TypeError, ValueError):
-                raise TypeError(f"{name} must be a number, got {v!r}") from None
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be positive, got {v!r}")
-            object.__setattr__(self, name, v)
-
-    @property
-    def q(self) -> float:
-        """Dynamic pressure."""
-        return 0.5 * self.rho * self.V**2
-
-    @classmethod
-    def from_q(cls, q: float, V: float) -> FlightCondition:
-        """The condition with dynamic pressure ``q`` at speed ``V``."""
-        if not q > 0:
-            raise ValueError(f"q must be positive, got {q!r}")
-        return cls(rho=2.0 * q / float(V) ** 2, V=V)
-
-
-@dataclass(frozen=True)
-class SpeedSweep:
-    """A constant-density speed sweep: the flight conditions of both flutter methods
-    (:func:`msopt.flutter.pk_flutter`, :func:`msopt.flutter.statespace_flutter`), built
-    from the same checks everywhere.
-
-    Parameters
-    ----------
-    rho : float
-        Air density (units of the data), positive.
-    velocities : array_like
-        At least 2 increasing positive airspeeds.
-    """
-
-    rho: float
-    velocities: np.ndarray
-
-    def __post_init__(self) -> None:
-        FlightCondition(self.rho, 1.0)  # the density's checks and messages
-        object.__setattr__(self, "rho", float(self.rho))
-        try:
-            v = np.atleast_1d(np.asarray(self.velocities, dtype=float))
-        except (TypeError, ValueError):
-            raise TypeError(f"velocities must be numbers, got {self.velocities!r}") from None
-        if (v.ndim != 1 or v.size < 2 or not np.isfinite(v).all() or (v <= 0).any()
-                or (np.diff(v) <= 0).any()):
-            raise ValueError(f"velocities must be at least 2 increasing positive speeds, got "
-                             f"{np.array2string(v, threshold=8)}")
-        v.setflags(write=False)
-        object.__setattr__(self, "velocities", v)
-
-    def __len__(self) -> int:
-        return int(self.velocities.size)
-
-    @property
-    def dynamic_pressures(self) -> np.ndarray:
-        """``q = rho V^2 / 2`` at each speed."""
-        return 0.5 * self.rho * self.velocities**2
-
-    def at(self, V: float) -> FlightCondition:
-        """The flight condition at speed ``V`` and the sweep's density.
-
-        Parameters
-        ----------
-        V : float
-            Airspeed (need not be one of the sweep's).
-
-        Returns
-        -------
-        FlightCondition
-        """
-        return FlightCondition(self.rho, V)
-
-    @property
-    def median(self) -> FlightCondition:
-        """The condition at the median speed (the build's default reference)."""
-        return self.at(float(np.median(self.velocities)))
-
-
-@dataclass(frozen=True)
-class Sensor:
-    """A measurement ``y = psi . xi`` (or of its first or second derivative).
-
-    Parameters
-    ----------
-    name : str
-    psi : array_like, shape (n_s,)
-        Modal deflections (or rotations) at the sensor.
-    kind : {"displacement", "velocity", "acceleration"}
-    """
-
-    name: str
-    psi: np.ndarray
-    kind: SensorKind = "displacement"
-
-    def __post_init__(self) -> None:
-        psi = np.atleast_1d(np.asarray(self.psi, dtype=float))
-        if psi.ndim != 1 or not np.isfinite(psi).all():
-            raise ValueError(f"sensor {self.name!r}: psi must be a finite 1-D array")
-        if self.kind not in SENSOR_KINDS:
-            raise ValueError(f"sensor {self.name!r}: kind must be one of {SENSOR_KINDS}, "
-                             f"got {self.kind!r}")
-        object.__setattr__(self, "psi", psi)
-
 
 def check_positive_definite(name: str, M: np.ndarray) -> None:
     """Raise ValueError unless ``M`` is symmetric positive definite.
@@ -571,43 +453,6 @@ def direct_response(Qfun, structure: Structure, flight: FlightCondition, omega, 
             rows.append(T)
         out.append(np.vstack(rows) if rows else np.zeros((0, rhs.shape[1])))
     return np.array(out)
-
-
-@dataclass(frozen=True)
-class Actuator:
-    """Third-order actuator ``delta / delta_cmd = a0 / (s^3 + a2 s^2 + a1 s + a0)``.
-
-    Its states are ``delta, delta', delta''``, the inputs the ASE model needs (Eq. 12).
-    """
-
-    a0: float
-    a1: float
-    a2: float
-
-    def __post_init__(self) -> None:
-        c = np.array([1.0, self.a2, self.a1, self.a0])
-        if not np.isfinite(c).all() or (np.roots(c).real >= 0).any():
-            raise ValueError(f"actuator s^3 + {self.a2} s^2 + {self.a1} s + {self.a0} must be "
-                             f"stable (all poles in the left half plane)")
-
-    @classmethod
-    def from_poles(cls, real_pole: float, omega: float, zeta: float) -> Actuator:
-        """``(s + p)(s^2 + 2 zeta omega s + omega^2)`` normalised to unit gain."""
-        p, w, z = float(real_pole), float(omega), float(zeta)
-        return cls(a0=p * w**2, a1=w**2 + 2 * z * w * p, a2=p + 2 * z * w)
-
-    def state_space(self, surface: str):
-        import control
-
-        A = np.array([[0, 1, 0], [0, 0, 1], [-self.a0, -self.a1, -self.a2]], dtype=float)
-        B = np.array([[0.0], [0.0], [self.a0]])
-        return control.ss(
-            A, B, np.eye(3), np.zeros((3, 1)),
-            inputs=[f"delta_cmd[{surface}]"],
-            outputs=[f"delta[{surface}]", f"delta_dot[{surface}]", f"delta_ddot[{surface}]"],
-            states=[f"act[{surface}].{n}" for n in ("delta", "delta_dot", "delta_ddot")],
-            name=f"actuator[{surface}]",
-        )
 
 
 def closed_loop(model: ASEModel, actuators, controller, *, hinge_feedback=None):

@@ -35,16 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from ._version import __version__
-from .ase import (
-    Actuator,
-    FlightCondition,
-    Sensor,
-    SpeedSweep,
-    ase_model,
-    closed_loop,
-    direct_response,
-)
+from .ase import ase_model, closed_loop, direct_response
 from .constraints import Constraints, TermSpec
+from .devices import Actuator, Sensor
+from .flight import FlightCondition, SpeedSweep
 from .flutter import compare_flutter, pk_flutter, statespace_flutter
 from .io import load_problem
 from .problemfile import BuildSpec, ProblemFileError, load_spec, velocities_of

@@ -1,0 +1,101 @@
+"""Flight conditions: one condition (density and airspeed) and a constant-density speed
+sweep, the values every analysis of msopt takes (the state-space model, physical
+weighting, both flutter methods)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FlightCondition", "SpeedSweep"]
+
+
+@dataclass(frozen=True)
+class FlightCondition:
+    """Air density and true airspeed (units of the data); ``q = rho V^2 / 2``."""
+
+    rho: float
+    V: float
+
+    def __post_init__(self) -> None:
+        for name in ("rho", "V"):
+            v = getattr(self, name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise TypeError(f"{name} must be a number, got {v!r}") from None
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be positive, got {v!r}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def q(self) -> float:
+        """Dynamic pressure."""
+        return 0.5 * self.rho * self.V**2
+
+    @classmethod
+    def from_q(cls, q: float, V: float) -> FlightCondition:
+        """The condition with dynamic pressure ``q`` at speed ``V``."""
+        if not q > 0:
+            raise ValueError(f"q must be positive, got {q!r}")
+        return cls(rho=2.0 * q / float(V) ** 2, V=V)
+
+
+@dataclass(frozen=True)
+class SpeedSweep:
+    """A constant-density speed sweep: the flight conditions of both flutter methods
+    (:func:`msopt.flutter.pk_flutter`, :func:`msopt.flutter.statespace_flutter`), built
+    from the same checks everywhere.
+
+    Parameters
+    ----------
+    rho : float
+        Air density (units of the data), positive.
+    velocities : array_like
+        At least 2 increasing positive airspeeds.
+    """
+
+    rho: float
+    velocities: np.ndarray
+
+    def __post_init__(self) -> None:
+        FlightCondition(self.rho, 1.0)  # the density's checks and messages
+        object.__setattr__(self, "rho", float(self.rho))
+        try:
+            v = np.atleast_1d(np.asarray(self.velocities, dtype=float))
+        except (TypeError, ValueError):
+            raise TypeError(f"velocities must be numbers, got {self.velocities!r}") from None
+        if (v.ndim != 1 or v.size < 2 or not np.isfinite(v).all() or (v <= 0).any()
+                or (np.diff(v) <= 0).any()):
+            raise ValueError(f"velocities must be at least 2 increasing positive speeds, got "
+                             f"{np.array2string(v, threshold=8)}")
+        v.setflags(write=False)
+        object.__setattr__(self, "velocities", v)
+
+    def __len__(self) -> int:
+        return int(self.velocities.size)
+
+    @property
+    def dynamic_pressures(self) -> np.ndarray:
+        """``q = rho V^2 / 2`` at each speed."""
+        return 0.5 * self.rho * self.velocities**2
+
+    def at(self, V: float) -> FlightCondition:
+        """The flight condition at speed ``V`` and the sweep's density.
+
+        Parameters
+        ----------
+        V : float
+            Airspeed (need not be one of the sweep's).
+
+        Returns
+        -------
+        FlightCondition
+        """
+        return FlightCondition(self.rho, V)
+
+    @property
+    def median(self) -> FlightCondition:
+        """The condition at the median speed (the build's default reference)."""
+        return self.at(float(np.median(self.velocities)))
