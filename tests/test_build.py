@@ -243,3 +243,41 @@ def test_parse_errors_name_key_and_line():
     with pytest.raises(ProblemFileError, match=r"'fit.method' \(line 4\): fit method must be "
                                                r"one of nlp, als, roger, got 'pade'"):
         parse_spec('[data]\nsource = "x"\n[fit]\nmethod = "pade"\n')
+
+
+def test_build_steps_one_by_one_give_the_build(tmp_path):
+    """The named steps of msopt.build, called in turn from Python, give the same fit,
+    model and flutter points as build() (deterministic: same inputs, same numbers)."""
+    from msopt.build import (
+        BuildResult,
+        checks_step,
+        fit_step,
+        load_step,
+        model_step,
+        outputs_step,
+        pk_step,
+    )
+    from msopt.problemfile import load_spec
+
+    spec = load_spec(PROBLEM_DIR / "typical_section_flap.toml")
+    ref = build(spec, out=tmp_path / "a")
+
+    def quiet(msg):
+        return None
+
+    inputs = load_step(spec, quiet)
+    fit = fit_step(spec, inputs, quiet)
+    pk = pk_step(spec, inputs, quiet)
+    model, cl = model_step(spec, inputs, fit, quiet)
+    checks = checks_step(spec, inputs, fit, pk, quiet)
+    res = outputs_step(BuildResult(spec=spec, inputs=inputs, fit=fit, model=model,
+                                   closed_loop=cl, pk=pk, out_dir=tmp_path / "b", **checks),
+                       quiet)
+    assert fit.eps_total == ref.fit.eps_total
+    np.testing.assert_array_equal(model.A, ref.model.A)
+    np.testing.assert_array_equal(cl.A, ref.closed_loop.A)
+    assert pk.first() == ref.pk.first() and res.statespace.first() == ref.statespace.first()
+    assert res.flutter_error == ref.flutter_error
+    assert sorted(res.outputs) == sorted(ref.outputs)
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["fit"]["eps_total"] == \
+        ref.summary["fit"]["eps_total"]
