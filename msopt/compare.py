@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import numpy as np
 
 from ._records import Record
-from .aero import AeroData
+from .aero import AeroData, Problem
 from .fit import default_roots
 from .spec import SWEPT, FitSpec, run_fit, spec_for
 
@@ -249,7 +249,7 @@ class ComparisonResult:
 
 
 def compare(
-    data: AeroData,
+    data: AeroData | Problem,
     *,
     lags: Sequence[int] = range(2, 13),
     constraints=None,
@@ -267,7 +267,9 @@ def compare(
 
     Parameters
     ----------
-    data : AeroData
+    data : AeroData or Problem
+        The table; a :class:`~msopt.aero.Problem` also gives its recommended
+        constraints when ``constraints`` is None (as :func:`msopt.spec.run_fit`).
     lags : sequence of int
         Numbers of roots m (default 2..12).
     constraints, weighting
@@ -303,6 +305,9 @@ def compare(
     -------
     ComparisonResult
     """
+    if isinstance(data, Problem):
+        constraints = data.constraints if constraints is None else constraints
+        data = data.aero
     if methods is None:
         methods = [m for m in METHODS if flutter is not None or m != "nlp_preserve"]
     lags = [int(m) for m in lags]

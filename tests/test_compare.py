@@ -71,3 +71,15 @@ def test_cli_compare_json():
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert len(out["rows"]) == 4 and out["needed"]["als"] == 3
+
+
+def test_a_problem_brings_its_recommended_constraints():
+    """compare(problem) fits with the problem's constraints, as run_fit and the CLI do
+    (HA145B: k_f = k_g = 1.0), and gives the rows of compare(problem.aero, constraints=)."""
+    p = problems.load("ha145b")
+    a = compare(p, lags=[2], methods=["als"], jobs=1)
+    b = compare(p.aero, lags=[2], methods=["als"], jobs=1, constraints=p.constraints)
+    assert a.rows[0].eps_total == b.rows[0].eps_total
+    assert a.rows[0].max_constraint_violation < 1e-9
+    plain = compare(p.aero, lags=[2], methods=["als"], jobs=1)  # library default constraints
+    assert plain.rows[0].eps_total < a.rows[0].eps_total  # fewer constraints, lower eps_t
