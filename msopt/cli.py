@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .spec import SWEPT, FitSpec, add_fit_arguments, given_args
+from .spec import SWEPT, FitSpec, add_fit_arguments, given_args, spec_for
 
 __all__ = ["main"]
 
@@ -301,9 +301,15 @@ def _cmd_compare(args) -> int:
                              "velocity sweep")
         check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
     show = _progress(args.quiet, "msopt compare")
+    settings = given_args(args)
+    for method in ("als", "nlp"):  # the flags' values checked, the errors naming them
+        try:
+            spec_for(settings, method)
+        except ValueError as exc:
+            raise ValueError(_flags(str(exc))) from None
     res = compare(
         problem.aero, lags=args.lags, constraints=cons, weighting=_weighting(args, problem),
-        target=args.target, methods=methods, fit=given_args(args), jobs=args.jobs,
+        target=args.target, methods=methods, fit=settings, jobs=args.jobs,
         callback=lambda i, n, rows: show(
             f"m = {rows[0]['m']} done ({i}/{n}): " + ", ".join(
                 f"{r['method']} {r['eps_total']:.4g}" for r in rows)),

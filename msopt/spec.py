@@ -142,9 +142,10 @@ class FitSpec:
                 raise ValueError(f"fit {name} must be an integer >= 1, got {v!r}")
         if not self.min_gap >= 0:
             raise ValueError(f"fit min_gap must be >= 0, got {self.min_gap!r}")
-        for name in ("rtol", "tol"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"fit {name} must be > 0, got {getattr(self, name)!r}")
+        if not self.rtol >= 0:  # 0: run every cycle (ALS's own rule)
+            raise ValueError(f"fit rtol must be >= 0, got {self.rtol!r}")
+        if not self.tol > 0:
+            raise ValueError(f"fit tol must be > 0, got {self.tol!r}")
         if self.root_bounds is not None:
             lo_hi = tuple(float(x) for x in self.root_bounds)
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1] < 0:
@@ -156,9 +157,12 @@ class FitSpec:
             if ms and self.method not in ms and getattr(self, f.name) != _default(f):
                 raise ValueError(f"fit {f.name} = {getattr(self, f.name)!r} applies to method "
                                  f"{' or '.join(ms)}, not {self.method!r}")
-        if self.free_roots is False and (self.starts != 1 or self.root_bounds is not None):
-            raise ValueError("fit starts and root_bounds apply to free roots (free_roots is "
-                             "false)")
+        if self.free_roots is False:
+            for name in ("starts", "root_bounds"):
+                v = getattr(self, name)
+                if v != _default(next(f for f in fields(self) if f.name == name)):
+                    raise ValueError(f"fit {name} = {v!r} applies to free roots, and fit "
+                                     f"free_roots is false")
 
     # ------------------------------------------------------------------------------
     @property

@@ -91,6 +91,8 @@ def test_free_roots_needs_nlp():
     assert r.returncode == 2 and "--free-roots True applies to --method nlp" in r.stderr
     r = run("fit", "typical_section", "--method", "roger", "--starts", "2")
     assert r.returncode == 2 and "--starts 2 applies to --method nlp, not 'roger'" in r.stderr
+    r = run("compare", "typical_section", "--lags", "2", "--max-cycles", "0", "--quiet")
+    assert r.returncode == 2 and "--max-cycles must be an integer >= 1, got 0" in r.stderr
 
 
 def test_flutter_pk_json():

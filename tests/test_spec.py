@@ -73,7 +73,9 @@ def test_an_option_of_another_method_is_refused(name):
     ({"n_roots": 3, "roots": (-0.1,)}, "n_roots or fit roots, not both"),
     ({"root_bounds": (-0.1, -2.0)}, "root_bounds must be"),
     ({"min_gap": -1.0}, "min_gap must be >= 0"),
-    ({"free_roots": False, "starts": 2}, "apply to free roots"),
+    ({"free_roots": False, "starts": 2}, "starts = 2 applies to free roots"),
+    ({"rtol": -1.0}, "rtol must be >= 0"),
+    ({"tol": 0.0}, "tol must be > 0"),
     ({"preserve_flutter": "yes"}, "preserve_flutter must be one of none, all, first"),
 ])
 def test_bad_values_are_refused_at_construction(kw, message):
