@@ -26,14 +26,14 @@ import time
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from ._records import Record
 from .aero import AeroData, Problem
 from .fit import default_roots
-from .spec import SWEPT, FitSpec, run_fit, spec_for
+from .spec import SWEPT, FitSpec, run_fit, settings_of, spec_for
 
 __all__ = ["METHODS", "ComparisonResult", "ComparisonRow", "FlutterCheck", "compare",
            "SerialExecutor"]
@@ -339,9 +339,7 @@ def compare(
 
             keep = PreserveFlutter(flutter.structure, flutter.rho,
                                    flutter.velocities).points_of(pk)
-    if isinstance(fit, FitSpec):
-        fit = {f.name: getattr(fit, f.name) for f in fields(fit)}
-    fit = {k: v for k, v in (fit or {}).items() if k not in SWEPT}
+    fit = {k: v for k, v in settings_of(fit).items() if k not in SWEPT}
     spec_for(fit, "nlp")  # bad names or values fail here, before any work
     t0 = time.perf_counter()
     own = executor is None

@@ -127,11 +127,7 @@ class FitSpec:
             if choices and val not in choices:
                 raise ValueError(f"fit {f.name} must be one of {', '.join(choices)}, got "
                                  f"{val!r}")
-        for name in ("roots", "root_bounds", "extra"):
-            v = getattr(self, name)
-            if isinstance(v, list | np.ndarray):
-                object.__setattr__(self, name, tuple(np.asarray(v).tolist())
-                                   if name != "extra" else tuple(v))
+        object.__setattr__(self, "extra", tuple(self.extra))
         if self.roots is not None:
             object.__setattr__(self, "roots", tuple(float(r) for r in self.roots))
         if self.n_roots is not None and self.roots is not None:
@@ -150,7 +146,7 @@ class FitSpec:
             lo_hi = tuple(float(x) for x in self.root_bounds)
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1] < 0:
                 raise ValueError(f"fit root_bounds must be (lo, hi) with lo < hi < 0, got "
-                                 f"{self.root_bounds!r}")
+                                 f"{lo_hi!r}")
             object.__setattr__(self, "root_bounds", lo_hi)
         for f in fields(self):
             ms = f.metadata.get("methods")
@@ -160,7 +156,7 @@ class FitSpec:
         if self.free_roots is False:
             for name in ("starts", "root_bounds"):
                 v = getattr(self, name)
-                if v != _default(next(f for f in fields(self) if f.name == name)):
+                if v != _default(self.__dataclass_fields__[name]):
                     raise ValueError(f"fit {name} = {v!r} applies to free roots, and fit "
                                      f"free_roots is false")
 
@@ -176,12 +172,6 @@ class FitSpec:
         if self.roots is not None:
             return {"roots": np.asarray(self.roots)}
         return {"lags": 6 if self.n_roots is None else int(self.n_roots)}
-
-    def for_method(self, method: str, **changes) -> FitSpec:
-        """This spec for another method: the fields that do not apply to ``method``
-        back to their defaults, then ``changes`` (e.g. ``roots=...``)."""
-        return spec_for({f.name: getattr(self, f.name) for f in fields(self)}, method,
-                        **changes)
 
     def nlp_settings(self, **overrides):
         """The :class:`~msopt.fit.NLPSettings` of this spec."""
@@ -221,8 +211,6 @@ class FitSpec:
                 raise ValueError(f"[fit] gives {name!r} twice (as {key!r} and another name)")
             if name == "preserve_flutter" and isinstance(val, bool):
                 val = "all" if val else "none"
-            if name in ("roots", "root_bounds"):
-                val = tuple(float(x) for x in val)
             kw[name] = val
         return cls(**kw, extra=tuple(extra))
 
@@ -240,6 +228,22 @@ class FitSpec:
             if out[k] is not None:
                 out[k] = list(out[k])
         return out
+
+
+def settings_of(settings) -> dict:
+    """Field name -> value of a FitSpec (a mapping is returned as a dict).
+
+    Parameters
+    ----------
+    settings : FitSpec, mapping or None
+
+    Returns
+    -------
+    dict
+    """
+    if isinstance(settings, FitSpec):
+        return {f.name: getattr(settings, f.name) for f in fields(settings)}
+    return dict(settings or {})
 
 
 def spec_for(settings, method: str, **changes) -> FitSpec:
@@ -265,8 +269,7 @@ def spec_for(settings, method: str, **changes) -> FitSpec:
     ValueError
         A key that is not a FitSpec field, or a bad value.
     """
-    if isinstance(settings, FitSpec):
-        settings = {f.name: getattr(settings, f.name) for f in fields(settings)}
+    settings = settings_of(settings)
     known = {f.name: f for f in fields(FitSpec)}
     unknown = sorted(set(settings) - set(known))
     if unknown:
