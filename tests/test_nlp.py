@@ -1,5 +1,6 @@
 """Joint CasADi/Ipopt fit (design section 7)."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -358,6 +359,52 @@ def test_root_activity_and_starts_inside_the_table():
         r = -np.asarray(rec["initial_roots"])
         assert r.min() >= 0.001 * (1 - 1e-12) and r.max() <= 1.0 * (1 + 1e-12)
         assert np.all(r[1:] >= 1.5 * r[:-1] * (1 - 1e-12))
+
+
+def test_numbers_do_not_depend_on_the_blas_thread_count():
+    """Ipopt's MUMPS runs on the OpenBLAS bundled with CasADi, which starts one thread
+    per core; fits run it with one thread, so a machine with another number of cores
+    gives the same numbers. Measured without this: the transport fit below ended at
+    different eps_t with 1 and 2 threads (0x1.1295d3b6faac2p+1 against
+    0x1.1295d3a03d3a9p+1)."""
+    from msopt.fit._common import _casadi_blas
+
+    if _casadi_blas() is None:
+        pytest.skip("CasADi's bundled OpenBLAS was not found")
+    code = ("import warnings; warnings.simplefilter('ignore'); import msopt, problems\n"
+            "from msopt.fit import NLPSettings\n"
+            "p = problems.load('transport')\n"
+            "r = msopt.fit_nlp(p.aero, lags=12, constraints=p.constraints, free_roots=True,\n"
+            "                  settings=NLPSettings(max_iter=60))\n"
+            "print(r.solver_status, r.nit, r.eps_total.hex(), r.D.tobytes().hex())\n")
+    root = Path(__file__).resolve().parents[1]
+    out = []
+    for threads in ("1", "2"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads)
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           cwd=root, timeout=300, env=env)
+        assert r.returncode == 0, r.stderr
+        out.append(r.stdout)
+    assert out[0].split()[:2] == ["Maximum_Iterations_Exceeded", "60"]
+    assert out[0] == out[1]
+
+
+def test_fits_restore_the_blas_thread_count():
+    from msopt.fit._common import _casadi_blas
+
+    blas = _casadi_blas()
+    if blas is None:
+        pytest.skip("CasADi's bundled OpenBLAS was not found")
+    before = blas.openblas_get_num_threads()
+    blas.openblas_set_num_threads(2)
+    try:
+        seen = []
+        fit_nlp(problems.load("fighter").aero, lags=2,
+                callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
+        assert seen == [1]
+        assert blas.openblas_get_num_threads() == 2
+    finally:
+        blas.openblas_set_num_threads(before)
 
 
 def test_capped_runs_keep_their_progress_and_repeat_exactly():

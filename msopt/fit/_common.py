@@ -11,19 +11,67 @@ from ..weights import make_weights
 __all__ = ["check_roots", "default_roots", "prepare", "single_threaded", "check_size"]
 
 
+def _casadi_blas():
+    """The OpenBLAS that CasADi bundles for Ipopt's MUMPS (a ctypes handle), or None.
+
+    It is not one of the BLAS libraries threadpoolctl finds (its file name differs), and
+    by default it starts one thread per core."""
+    global _CASADI_BLAS
+    if _CASADI_BLAS is None:
+        import ctypes
+        import glob
+        import os
+
+        _CASADI_BLAS = False
+        try:
+            import casadi
+
+            for path in sorted(glob.glob(os.path.join(os.path.dirname(casadi.__file__),
+                                                      "*casadi-tp-openblas*"))):
+                try:
+                    lib = ctypes.CDLL(path)
+                    lib.openblas_get_num_threads.restype = ctypes.c_int
+                    lib.openblas_set_num_threads.argtypes = [ctypes.c_int]
+                except (OSError, AttributeError):
+                    continue
+                _CASADI_BLAS = lib
+                break
+        except ImportError:
+            pass
+    return _CASADI_BLAS or None
+
+
+_CASADI_BLAS = None
+
+
 def single_threaded(func):
-    """Run a fit with one BLAS thread: the same inputs then give the same numbers, bit
-    for bit, whatever the load of the machine or its thread count (multi-threaded
-    reductions add in a different order), and the many small products of a fit run
-    faster without thread start-up (measured: 5-10 %)."""
+    """Run a fit with one BLAS thread, numpy's and the one inside CasADi's Ipopt (MUMPS):
+    the same inputs then give the same numbers, bit for bit, whatever the load of the
+    machine or its number of cores (multi-threaded reductions add in a different order;
+    measured: a transport fit stopped at 200 Ipopt iterations ended at eps_t 1.8000990
+    with two threads in MUMPS's BLAS and 1.8001024 with one), and a loaded machine does
+    not lose time to threads waiting on each other (measured on the transport table at
+    m = 12, 200 Ipopt iterations, on a shared 2-core machine: median wall time 25.7 s
+    against 33.6 s, system time 3.8 s against 10.3 s). On an idle machine a large table
+    loses the second core's share of the factorizations (the synthetic 100 x 100 x 20-k
+    table at m = 12, one run each: 80 s against 66 s). The thread counts are restored
+    afterwards."""
     import functools
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         from threadpoolctl import threadpool_limits
 
-        with threadpool_limits(limits=1, user_api="blas"):
-            return func(*args, **kwargs)
+        blas = _casadi_blas()
+        before = blas.openblas_get_num_threads() if blas is not None else None
+        try:
+            if blas is not None:
+                blas.openblas_set_num_threads(1)
+            with threadpool_limits(limits=1, user_api="blas"):
+                return func(*args, **kwargs)
+        finally:
+            if blas is not None:
+                blas.openblas_set_num_threads(before)
 
     return wrapper
 
