@@ -178,10 +178,13 @@ def bench_f():
     import problems
     from msopt.build import build
 
-    base = (Path(problems.__file__).with_name("roll_wing.toml").read_text()
-            .replace("lags = 8", "lags = 6"))
+    text = Path(problems.__file__).with_name("roll_wing.toml").read_text()
+    base = text.replace("n_roots = 8", "n_roots = 6")
     phys = base.replace('method = "normalized"', 'method = "physical"\nvelocity = 5400.0\n'
                                                  'min_gain = 0.001')
+    if base == text or phys == base:  # the problem file changed: say so, do not time m = 8
+        raise RuntimeError("roll_wing.toml no longer has 'n_roots = 8' and a normalized "
+                           "[weighting] method: update bench_f")
     print("(f) roll wing, m = 6, free roots: normalized against physical weights (build)")
     out = {}
     for label, text in (("normalized", base), ("physical", phys)):
@@ -196,7 +199,8 @@ def bench_f():
             out[label] = time.perf_counter() - t
             s = res.summary
             e = s["flutter"]["error_pct"]
-            print(f"{label:>11}: {s['fit']['solver_status']}, build {out[label]:.1f} s, "
+            print(f"{label:>11}: m = {res.fit.R.size}, {s['fit']['solver_status']}, "
+                  f"build {out[label]:.1f} s, "
                   f"flutter speed {e['speed_pct']:+.3f} %, frequency {e['frequency_pct']:+.3f} %")
     print(f"{'':>11}  build time ratio physical / normalized: "
           f"{out['physical'] / out['normalized']:.2f}")

@@ -403,6 +403,11 @@ def test_fits_restore_the_blas_thread_count():
                 callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
         assert seen == [1]
         assert blas.openblas_get_num_threads() == 2
+        fit_nlp(problems.load("fighter").aero, lags=2, settings=NLPSettings(blas_threads=0),
+                callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
+        assert seen == [1, 2]
+        with pytest.raises(ValueError, match="blas_threads must be an integer >= 0, got -1"):
+            NLPSettings(blas_threads=-1)
     finally:
         blas.openblas_set_num_threads(before)
 

@@ -54,8 +54,9 @@ def single_threaded(func):
     m = 12, 200 Ipopt iterations, on a shared 2-core machine: median wall time 25.7 s
     against 33.6 s, system time 3.8 s against 10.3 s). On an idle machine a large table
     loses the second core's share of the factorizations (the synthetic 100 x 100 x 20-k
-    table at m = 12, one run each: 80 s against 66 s). The thread counts are restored
-    afterwards."""
+    table at m = 12, ``farm-bench``, one pair: 81 s against 54 s);
+    ``NLPSettings(blas_threads=0)`` leaves CasADi's BLAS at its own count (one thread per
+    core) for such a case. The thread counts are restored afterwards."""
     import functools
 
     @functools.wraps(func)
@@ -63,10 +64,13 @@ def single_threaded(func):
         from threadpoolctl import threadpool_limits
 
         blas = _casadi_blas()
+        threads = getattr(kwargs.get("settings"), "blas_threads", 1)
+        if threads == 0:
+            blas = None  # NLPSettings(blas_threads=0): CasADi's BLAS keeps its own count
         before = blas.openblas_get_num_threads() if blas is not None else None
         try:
             if blas is not None:
-                blas.openblas_set_num_threads(1)
+                blas.openblas_set_num_threads(int(threads))
             with threadpool_limits(limits=1, user_api="blas"):
                 return func(*args, **kwargs)
         finally:

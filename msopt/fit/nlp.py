@@ -96,6 +96,12 @@ class NLPSettings:
         (default 0.5: each root at least 1.5 times the one before). Close roots make
         D columns large and cancelling; on HA145B the optimum sits on this bound,
         and gaps below about 0.4 leave Ipopt crawling along the cancelling valley.
+    blas_threads : int
+        Threads of the BLAS inside Ipopt's MUMPS (CasADi's bundled OpenBLAS) during the
+        fit (default 1: the numbers do not depend on the number of cores, and a loaded
+        machine loses no time to waiting threads); 0 leaves its own default of one thread
+        per core, which factorizes large tables faster on an idle machine (the
+        synthetic 100 x 100 x 20-k table at m = 12: 54 s against 81 s on 2 cores).
     feasibility_tol : float
         A point is feasible when every constraint holds to
         ``feasibility_tol * max(1, max |Q|)`` (Ipopt's ``constr_viol_tol`` is set to the
@@ -113,8 +119,12 @@ class NLPSettings:
     hessian: str = "exact"
     gn_constraint_curvature: bool = True
     ipopt_options: dict = field(default_factory=dict)
+    blas_threads: int = 1
 
     def __post_init__(self) -> None:
+        if isinstance(self.blas_threads, bool) or int(self.blas_threads) != self.blas_threads \
+                or self.blas_threads < 0:
+            raise ValueError(f"blas_threads must be an integer >= 0, got {self.blas_threads!r}")
         bad = [k for k in self.ipopt_options if k == "linear_solver"]
         if bad and self.ipopt_options["linear_solver"] != "mumps":
             raise ValueError(
