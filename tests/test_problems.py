@@ -204,15 +204,21 @@ def test_roll_wing_physical_weights_at_k0_use_pseudo_inverse():
                                            ("roll_wing", "problems.roll_wing:build"),
                                            ("fighter", "problems.fighter:build")])
 def test_cache_equals_rebuild(name, builder):
-    """The cached .npz (python -m problems.<module> --rebuild) equals a fresh build."""
+    """The cached .npz (python -m problems.<module> --rebuild) equals a fresh build, to
+    round-off relative to the table's largest entry: the DLM's dense complex solves round
+    differently on another CPU's BLAS kernels (measured between two machines: 1.6e-10,
+    0.7e-10 and 2.1e-10 of max |Q| for goland_dlm, roll_wing and fighter, 1.6e-11 of
+    max |K|); a stale cache differs by far more."""
     import importlib
 
     mod, func = builder.split(":")
     fresh = getattr(importlib.import_module(mod), func)()
     cached = problems.load(name)
-    np.testing.assert_allclose(cached.aero.Q, fresh.aero.Q, rtol=1e-12, atol=1e-12)
+    q_scale = np.abs(cached.aero.Q).max()
+    np.testing.assert_allclose(cached.aero.Q, fresh.aero.Q, rtol=0, atol=1e-8 * q_scale)
     np.testing.assert_array_equal(cached.aero.k, fresh.aero.k)
-    np.testing.assert_allclose(cached.structure.K, fresh.structure.K, rtol=1e-12)
+    np.testing.assert_allclose(cached.structure.K, fresh.structure.K, rtol=0,
+                               atol=1e-9 * np.abs(cached.structure.K).max())
     assert cached.aero.col_labels == fresh.aero.col_labels and cached.rho == fresh.rho
 
 
@@ -232,7 +238,9 @@ def test_goland_dlm_gust_column_steady_is_uniform_angle_of_attack():
     Qjj = DLM.calc_Qjj(copy.deepcopy(full), 0.0, 0.0)
     cp = (Qjj[:n, :n] + Qjj[:n, n:]) @ np.ones(n)
     zl = goland._panel_shapes(full, goland.PARAMS)["offset_l"][:, :n]
-    np.testing.assert_allclose(p.aero.Q[0, :, -1], zl @ (g["A"] * cp), rtol=1e-10, atol=1e-12)
+    expected = zl @ (g["A"] * cp)  # round-off as in test_cache_equals_rebuild
+    np.testing.assert_allclose(p.aero.Q[0, :, -1], expected, rtol=0,
+                               atol=1e-8 * np.abs(expected).max())
     assert np.abs(p.aero.Q[0, :, -1].imag).max() == 0.0
 
 
