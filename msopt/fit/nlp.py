@@ -54,6 +54,7 @@ from .custom import (
     term_mask,
 )
 from .result import FitResult, SolverStats, StartRecord, finish_result
+from .varpro import refine_lags
 
 __all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots",
            "root_activity"]
@@ -91,6 +92,18 @@ class NLPSettings:
         ``{"mu_strategy": "adaptive"}``; the linear solver stays MUMPS.
     warm_start_cycles : int
         ALS cycles for the warm start of each start.
+    varpro_max_iter : int
+        After the ALS warm start, at most this many Levenberg-Marquardt steps of
+        variable projection at the start's roots (E optimized, D eliminated:
+        :mod:`msopt.fit.varpro`), which leave the narrow valley where ALS and Newton
+        steps on D and E together crawl. Default 0 (off). Measured with 200, free
+        roots, one start (benchmarks/bench_fit.py e): fighter m = 12 44 Ipopt
+        iterations, 0.8 s, against 1135, 12.9 s (the same eps_t 0.038328); transport
+        m = 12 71 iterations, 7.5 s, eps_t 1.5536, against 1590, 100.3 s, 1.6018;
+        HA145B m = 6 309 against 350 (the same eps_t). It can also end in another
+        local optimum: fighter m = 8 0.0471 against 0.0456, and the fighter build
+        (m = 10, kf = kg = 0.3) 0.05443 against 0.05480 but with its flutter speed
+        1.39 % off the p-k one instead of 0.05 %.
     min_gap : float
         Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``
         (default 0.5: each root at least 1.5 times the one before). Close roots make
@@ -120,6 +133,7 @@ class NLPSettings:
     gn_constraint_curvature: bool = True
     ipopt_options: dict = field(default_factory=dict)
     blas_threads: int = 1
+    varpro_max_iter: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.blas_threads, bool) or int(self.blas_threads) != self.blas_threads \
@@ -140,6 +154,10 @@ class NLPSettings:
             raise ValueError(f"tol must be > 0, got {self.tol}")
         if not 0 <= self.min_gap:
             raise ValueError(f"min_gap must be >= 0, got {self.min_gap}")
+        if isinstance(self.varpro_max_iter, bool) or int(self.varpro_max_iter) != \
+                self.varpro_max_iter or self.varpro_max_iter < 0:
+            raise ValueError(f"varpro_max_iter must be an integer >= 0, got "
+                             f"{self.varpro_max_iter!r}")
         if int(self.warm_start_cycles) < 1:
             raise ValueError(f"warm_start_cycles must be >= 1, got {self.warm_start_cycles}")
 
@@ -849,6 +867,8 @@ def fit_nlp(
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ws = fit_als(data, roots=rs, constraints=table, weighting=W,
                              max_cycles=settings.warm_start_cycles, rtol=1e-10)
+            if settings.varpro_max_iter:
+                ws = _projected(data, table, W, ws, settings.varpro_max_iter)
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
         ws_viol, _ = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol
@@ -933,6 +953,23 @@ def fit_nlp(
         root_activity=root_activity(R, lo, hi, settings.min_gap) if free_roots else [],
         root_bounds=(lo, hi) if free_roots else None,
     )
+
+
+def _projected(data, table, W, ws, max_iter):
+    """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`) at its
+    roots, then one ALS cycle (which never raises eps_t); the ALS result where the
+    projection does not improve on it."""
+    sysR = build_term_system(data, table, W, ws.R)
+    try:
+        D, E, eps, _ = refine_lags(sysR, ws.E, max_iter=max_iter)
+    except ValueError:
+        return ws
+    if not eps < ws.eps_total:
+        return ws
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return fit_als(data, roots=ws.R, constraints=table, weighting=W,
+                       D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0)
 
 
 def _polish(builder, data, table, W, x):
