@@ -12,7 +12,7 @@
     column (constant and proportional terms; 30 states), the same run: time ratio
     (needs ``pip install scikit-rf``; skipped without it);
 (e) free-root NLP at m = 8 and 12 on the fighter and the transport (real DLM tables):
-    status, time, eps_t;
+    status, time, eps_t, without and with the variable-projection warm start;
 (f) roll wing, m = 6, the problem file with physical weights (V = 5400 in/s, min_gain
     0.001) against the same with normalized weights: build times, status, flutter errors.
 
@@ -83,8 +83,8 @@ def bench_b():
               f"{time.perf_counter() - t:7.2f}")
 
 
-def _one_c(case):
-    from msopt.fit import fit_nlp
+def _one_c(case, varpro=0):
+    from msopt.fit import NLPSettings, fit_nlp
 
     if case == "26x32":
         d, m = synthetic(26, 5, 1, 8, 16, seed=2), 10
@@ -93,24 +93,27 @@ def _one_c(case):
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        r = fit_nlp(d, lags=m)
+        r = fit_nlp(d, lags=m, settings=NLPSettings(varpro_max_iter=varpro))
     wall = time.perf_counter() - t
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # KiB -> GiB
-    print(json.dumps({"case": case, "shape": list(d.Q.shape), "m": m, "eps": r.eps_total,
+    print(json.dumps({"case": case, "varpro": varpro, "shape": list(d.Q.shape), "m": m,
+                      "eps": r.eps_total,
                       "warm": r.warm_start_eps, "status": r.solver_status, "it": r.nit,
                       "wall_s": wall, "peak_gib": peak}))
 
 
 def bench_c():
     print("(c) NLP (roots fixed at the default rule, ALS warm start), time and peak memory")
-    print(f"{'case':>8} {'n_k x rows x cols':>18} {'m':>3} {'ALS eps':>9} {'NLP eps':>9} "
-          f"{'status':>22} {'it':>5} {'wall s':>7} {'peak GiB':>9}")
-    for case in ("26x32", "100x100"):
-        out = subprocess.run([sys.executable, __file__, "_c", case], capture_output=True,
-                             text=True, check=True).stdout.strip().splitlines()[-1]
+    print("    (varpro: NLPSettings(varpro_max_iter=200) refines the warm start)")
+    print(f"{'case':>8} {'varpro':>6} {'n_k x rows x cols':>18} {'m':>3} {'warm eps':>9} "
+          f"{'NLP eps':>9} {'status':>22} {'it':>5} {'wall s':>7} {'peak GiB':>9}")
+    for case, vp in (("26x32", 0), ("26x32", 200), ("100x100", 0), ("100x100", 200)):
+        out = subprocess.run([sys.executable, __file__, "_c", case, str(vp)],
+                             capture_output=True, text=True,
+                             check=True).stdout.strip().splitlines()[-1]
         r = json.loads(out)
         shape = "x".join(str(s) for s in r["shape"])
-        print(f"{case:>8} {shape:>18} {r['m']:3d} {r['warm']:9.5f} {r['eps']:9.5f} "
+        print(f"{case:>8} {vp:6d} {shape:>18} {r['m']:3d} {r['warm']:9.5f} {r['eps']:9.5f} "
               f"{r['status']:>22} {r['it']:5d} {r['wall_s']:7.1f} {r['peak_gib']:9.2f}")
 
 
@@ -153,22 +156,26 @@ def bench_d():
 
 def bench_e():
     import problems
-    from msopt.fit import fit_nlp
+    from msopt.fit import NLPSettings, fit_nlp
 
-    print("(e) free-root NLP on the real DLM tables (problem constraints, one start)")
-    print(f"{'problem':>10} {'m':>3} {'eps_t':>9} {'status':>28} {'it':>5} {'wall s':>7}")
+    print("(e) free-root NLP on the real DLM tables (problem constraints, one start); "
+          "varpro: NLPSettings(varpro_max_iter=200)")
+    print(f"{'problem':>10} {'varpro':>6} {'m':>3} {'eps_t':>9} {'status':>28} {'it':>5} "
+          f"{'wall s':>7}")
     for name in ("fighter", "transport"):
         p = problems.load(name)
-        eps = {}
-        for m in (8, 12):
-            t = time.perf_counter()
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                r = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True)
-            eps[m] = r.eps_total
-            print(f"{name:>10} {m:3d} {r.eps_total:9.5f} {r.solver_status:>28} {r.nit:5d} "
-                  f"{time.perf_counter() - t:7.1f}")
-        print(f"{'':>10} eps_t m = 8 -> 12: {100 * (eps[12] / eps[8] - 1):+.1f} %")
+        for vp in (0, 200):
+            eps = {}
+            for m in (8, 12):
+                t = time.perf_counter()
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    r = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True,
+                                settings=NLPSettings(varpro_max_iter=vp))
+                eps[m] = r.eps_total
+                print(f"{name:>10} {vp:6d} {m:3d} {r.eps_total:9.5f} {r.solver_status:>28} "
+                      f"{r.nit:5d} {time.perf_counter() - t:7.1f}")
+            print(f"{'':>10} {'':>6} eps_t m = 8 -> 12: {100 * (eps[12] / eps[8] - 1):+.1f} %")
 
 
 def bench_f():
@@ -208,7 +215,7 @@ def bench_f():
 
 if __name__ == "__main__":
     if len(sys.argv) > 2 and sys.argv[1] == "_c":
-        _one_c(sys.argv[2])
+        _one_c(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 0)
         sys.exit(0)
     which = sys.argv[1:] or ["a", "b", "c", "d", "e", "f"]
     for w in which:
