@@ -82,6 +82,9 @@ class FitSpec:
     tol : float
         NLP: Ipopt's convergence tolerance (on the objective scaled to 1 at the warm
         start).
+    varpro_max_iter : int
+        NLP: Levenberg-Marquardt steps of variable projection after each ALS warm
+        start (0, the default: none; :mod:`msopt.fit.varpro`).
     preserve_flutter : {"none", "all", "first"}
         NLP: constrain the fit to reproduce the p-k flutter points of the speed sweep
         (all crossings or the first); the problem file also takes true / false.
@@ -114,6 +117,8 @@ class FitSpec:
     max_iter: int = _opt(3000, "Ipopt iteration cap per start", methods=("nlp",))
     tol: float = _opt(1e-9, "Ipopt convergence tolerance (objective scaled to 1 at the warm "
                       "start)", methods=("nlp",))
+    varpro_max_iter: int = _opt(0, "variable-projection steps after each ALS warm start "
+                                "(0: none)", methods=("nlp",))
     preserve_flutter: Literal["none", "all", "first"] = _opt(
         "none", "keep the p-k flutter points of the speed sweep (all, or the first)",
         methods=("nlp",))
@@ -136,6 +141,9 @@ class FitSpec:
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or int(v) != v or v < 1):
                 raise ValueError(f"fit {name} must be an integer >= 1, got {v!r}")
+        v = self.varpro_max_iter
+        if isinstance(v, bool) or int(v) != v or v < 0:
+            raise ValueError(f"fit varpro_max_iter must be an integer >= 0, got {v!r}")
         if not self.min_gap >= 0:
             raise ValueError(f"fit min_gap must be >= 0, got {self.min_gap!r}")
         if not self.rtol >= 0:  # 0: run every cycle (ALS's own rule)
@@ -178,7 +186,8 @@ class FitSpec:
         from .fit import NLPSettings
 
         kw = {"max_iter": int(self.max_iter), "min_gap": float(self.min_gap),
-              "warm_start_cycles": int(self.warm_start_cycles), "tol": float(self.tol)}
+              "warm_start_cycles": int(self.warm_start_cycles), "tol": float(self.tol),
+              "varpro_max_iter": int(self.varpro_max_iter)}
         kw.update(overrides)
         return NLPSettings(**kw)
 

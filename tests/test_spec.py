@@ -18,7 +18,8 @@ from msopt.problemfile import ProblemFileError, parse_spec
 README = Path(__file__).resolve().parents[1] / "README.md"
 NON_DEFAULT = {"free_roots": True, "starts": 3, "seed": 4, "root_bounds": (-3.0, -0.01),
                "min_gap": 0.25, "max_cycles": 7, "rtol": 1e-3, "warm_start_cycles": 9,
-               "max_iter": 11, "tol": 1e-6, "preserve_flutter": "first", "extra": (object(),)}
+               "max_iter": 11, "tol": 1e-6, "varpro_max_iter": 5, "preserve_flutter": "first",
+               "extra": (object(),)}
 
 
 def _fit_args(*argv):

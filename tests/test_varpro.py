@@ -57,3 +57,18 @@ def test_bad_settings_and_start():
     E0[1] = 0.0
     with pytest.raises(ValueError, match="starting E makes a row of D undetermined"):
         refine_lags(build_term_system(d, table, W, M["R"]), E0)
+
+
+def test_problem_file_key_reaches_the_fit():
+    """``[fit] varpro_max_iter`` (also the ``--varpro-max-iter`` flag: one FitSpec field)
+    gives the projected warm start: the fixed-root fighter fit of the test above."""
+    from msopt.spec import FitSpec, run_fit
+
+    p = problems.load("fighter")
+    R = -5.0 / (1.5 * (1 + 1e-9)) ** np.arange(12)
+    spec = FitSpec.from_table({"roots": [float(r) for r in R], "free_roots": False,
+                               "varpro_max_iter": 200})
+    assert spec.nlp_settings().varpro_max_iter == 200
+    res = run_fit(p, spec)
+    assert res.success and res.nit <= 10
+    assert res.eps_total == pytest.approx(0.038328, abs=2e-6)

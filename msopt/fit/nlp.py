@@ -763,7 +763,8 @@ def fit_nlp(
         Further constraints (:mod:`msopt.fit.custom`).
     warm_start : FitResult, optional
         Initial point (default: an ALS fit with the same roots, constraints and
-        weights). Its roots must match ``roots``.
+        weights). Its roots must match ``roots``. Either is refined by variable
+        projection when ``settings.varpro_max_iter > 0``.
     settings : NLPSettings, optional
     callback : callable, optional
         Called after each start as ``callback(i, n_starts, record)`` with the start's
@@ -867,8 +868,8 @@ def fit_nlp(
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ws = fit_als(data, roots=rs, constraints=table, weighting=W,
                              max_cycles=settings.warm_start_cycles, rtol=1e-10)
-            if settings.varpro_max_iter:
-                ws = _projected(data, table, W, ws, settings.varpro_max_iter)
+        if settings.varpro_max_iter:
+            ws = _projected(data, table, W, ws, settings.varpro_max_iter)
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
         ws_viol, _ = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol
