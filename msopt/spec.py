@@ -137,13 +137,12 @@ class FitSpec:
             object.__setattr__(self, "roots", tuple(float(r) for r in self.roots))
         if self.n_roots is not None and self.roots is not None:
             raise ValueError("give fit n_roots or fit roots, not both")
-        for name in ("n_roots", "starts", "max_cycles", "warm_start_cycles", "max_iter"):
+        for name, least in (("n_roots", 1), ("starts", 1), ("max_cycles", 1),
+                            ("warm_start_cycles", 1), ("max_iter", 1),
+                            ("varpro_max_iter", 0)):
             v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or int(v) != v or v < 1):
-                raise ValueError(f"fit {name} must be an integer >= 1, got {v!r}")
-        v = self.varpro_max_iter
-        if isinstance(v, bool) or int(v) != v or v < 0:
-            raise ValueError(f"fit varpro_max_iter must be an integer >= 0, got {v!r}")
+            if v is not None and (isinstance(v, bool) or int(v) != v or v < least):
+                raise ValueError(f"fit {name} must be an integer >= {least}, got {v!r}")
         if not self.min_gap >= 0:
             raise ValueError(f"fit min_gap must be >= 0, got {self.min_gap!r}")
         if not self.rtol >= 0:  # 0: run every cycle (ALS's own rule)

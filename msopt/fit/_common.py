@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
+import glob
+import os
+
 import numpy as np
 
 from ..aero import AeroData
@@ -11,37 +17,41 @@ from ..weights import make_weights
 __all__ = ["check_roots", "default_roots", "prepare", "single_threaded", "check_size"]
 
 
+@functools.cache
 def _casadi_blas():
     """The OpenBLAS that CasADi bundles for Ipopt's MUMPS (a ctypes handle), or None.
 
     It is not one of the BLAS libraries threadpoolctl finds (its file name differs), and
     by default it starts one thread per core."""
-    global _CASADI_BLAS
-    if _CASADI_BLAS is None:
-        import ctypes
-        import glob
-        import os
-
-        _CASADI_BLAS = False
+    try:
+        import casadi
+    except ImportError:
+        return None
+    for path in sorted(glob.glob(os.path.join(os.path.dirname(casadi.__file__),
+                                              "*casadi-tp-openblas*"))):
         try:
-            import casadi
-
-            for path in sorted(glob.glob(os.path.join(os.path.dirname(casadi.__file__),
-                                                      "*casadi-tp-openblas*"))):
-                try:
-                    lib = ctypes.CDLL(path)
-                    lib.openblas_get_num_threads.restype = ctypes.c_int
-                    lib.openblas_set_num_threads.argtypes = [ctypes.c_int]
-                except (OSError, AttributeError):
-                    continue
-                _CASADI_BLAS = lib
-                break
-        except ImportError:
-            pass
-    return _CASADI_BLAS or None
+            lib = ctypes.CDLL(path)
+            lib.openblas_get_num_threads.restype = ctypes.c_int
+            lib.openblas_set_num_threads.argtypes = [ctypes.c_int]
+        except (OSError, AttributeError):
+            continue
+        return lib
+    return None
 
 
-_CASADI_BLAS = None
+@contextlib.contextmanager
+def _casadi_blas_threads(n: int):
+    """CasADi's BLAS on ``n`` threads inside the block (``n = 0``: left as it is)."""
+    blas = _casadi_blas() if n else None
+    if blas is None:
+        yield
+        return
+    before = blas.openblas_get_num_threads()
+    blas.openblas_set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        blas.openblas_set_num_threads(before)
 
 
 def single_threaded(func):
@@ -57,25 +67,14 @@ def single_threaded(func):
     table at m = 12, ``farm-bench``, one pair: 81 s against 54 s);
     ``NLPSettings(blas_threads=0)`` leaves CasADi's BLAS at its own count (one thread per
     core) for such a case. The thread counts are restored afterwards."""
-    import functools
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         from threadpoolctl import threadpool_limits
 
-        blas = _casadi_blas()
-        threads = getattr(kwargs.get("settings"), "blas_threads", 1)
-        if threads == 0:
-            blas = None  # NLPSettings(blas_threads=0): CasADi's BLAS keeps its own count
-        before = blas.openblas_get_num_threads() if blas is not None else None
-        try:
-            if blas is not None:
-                blas.openblas_set_num_threads(int(threads))
-            with threadpool_limits(limits=1, user_api="blas"):
-                return func(*args, **kwargs)
-        finally:
-            if blas is not None:
-                blas.openblas_set_num_threads(before)
+        threads = getattr(kwargs.get("settings"), "blas_threads", 1)  # NLPSettings
+        with _casadi_blas_threads(threads), threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
 
     return wrapper
 

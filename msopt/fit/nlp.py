@@ -136,9 +136,10 @@ class NLPSettings:
     varpro_max_iter: int = 0
 
     def __post_init__(self) -> None:
-        if isinstance(self.blas_threads, bool) or int(self.blas_threads) != self.blas_threads \
-                or self.blas_threads < 0:
-            raise ValueError(f"blas_threads must be an integer >= 0, got {self.blas_threads!r}")
+        for name in ("blas_threads", "varpro_max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
         bad = [k for k in self.ipopt_options if k == "linear_solver"]
         if bad and self.ipopt_options["linear_solver"] != "mumps":
             raise ValueError(
@@ -154,10 +155,6 @@ class NLPSettings:
             raise ValueError(f"tol must be > 0, got {self.tol}")
         if not 0 <= self.min_gap:
             raise ValueError(f"min_gap must be >= 0, got {self.min_gap}")
-        if isinstance(self.varpro_max_iter, bool) or int(self.varpro_max_iter) != \
-                self.varpro_max_iter or self.varpro_max_iter < 0:
-            raise ValueError(f"varpro_max_iter must be an integer >= 0, got "
-                             f"{self.varpro_max_iter!r}")
         if int(self.warm_start_cycles) < 1:
             raise ValueError(f"warm_start_cycles must be >= 1, got {self.warm_start_cycles}")
 

@@ -80,17 +80,15 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
     D, Q, r, f = start
     PsiT = Psi.swapaxes(2, 3)  # (n_r, n_c, m, L)
     PtP = PsiT @ Psi
-    cols = np.arange(m)[:, None] * n_c + np.arange(n_c)[None, :]  # unknown (p, j), p-major
     lam = 1e-3
     steps = 0
     for _ in range(int(max_iter)):
         # Kaufman's J^T J: block-diagonal part per column j, minus the projected part
         G = PsiT @ Q.reshape(n_r, n_c, L, m)  # G[i, j, p, q] = Psi_ij[:, p] . Q_ij[:, q]
         K = (D[:, None, :, None] * G).transpose(0, 3, 2, 1).reshape(n_r * m, m * n_c)
-        JtJ = -(K.T @ K)
-        blk = np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
-        for j in range(n_c):
-            JtJ[np.ix_(cols[:, j], cols[:, j])] += blk[j]
+        JtJ = -(K.T @ K)  # unknowns (p, j), p-major
+        jj = np.arange(n_c)
+        JtJ.reshape(m, n_c, m, n_c)[:, jj, :, jj] += np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
         g = -np.einsum("ip,ijp->pj", D, (PsiT @ r[..., None])[..., 0]).ravel()  # J^T r
         dg = np.maximum(np.diag(JtJ), 1e-14 * max(float(np.diag(JtJ).max()), 1e-300))
         while True:
@@ -106,12 +104,11 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
             if lam > 1e12:
                 return D, E, float(np.sqrt(f)), steps
         gain = (f - new[3]) / f
-        E = E + step.reshape(m, n_c)
-        unit = E / np.linalg.norm(E, axis=1, keepdims=True)  # the same products
-        again = _solve_D(b, Psi, unit)
-        if again is not None:
-            E, new = unit, again
         D, Q, r, f = new
+        # rows of E to unit norm, D rescaled: the same products, Q and residuals
+        norm = np.linalg.norm(E + step.reshape(m, n_c), axis=1)
+        E = (E + step.reshape(m, n_c)) / norm[:, None]
+        D = D * norm
         steps += 1
         if gain < rtol:
             break
