@@ -97,10 +97,10 @@ class NLPSettings:
         variable projection at the start's roots (E optimized, D eliminated:
         :mod:`msopt.fit.varpro`), which leave the narrow valley where ALS and Newton
         steps on D and E together crawl. Default 0 (off). Measured with 200, free
-        roots, one start (benchmarks/bench_fit.py e): fighter m = 12 44 Ipopt
-        iterations, 0.8 s, against 1135, 12.9 s (the same eps_t 0.038328); transport
-        m = 12 71 iterations, 7.5 s, eps_t 1.5536, against 1590, 100.3 s, 1.6018;
-        HA145B m = 6 309 against 350 (the same eps_t). It can also end in another
+        roots, one start (``farm-bench`` medians of whole processes): fighter m = 12 44
+        Ipopt iterations, 1.42 s, against 1135, 13.2 s (the same eps_t 0.038328);
+        transport m = 12 71 iterations, 7.0 s, eps_t 1.5536, against 1590, 98.6 s,
+        1.6018; HA145B m = 6 314 iterations against 350 (the same eps_t). It can also end in another
         local optimum: fighter m = 8 0.0471 against 0.0456, and the fighter build
         (m = 10, kf = kg = 0.3) 0.05443 against 0.05480 but with its flutter speed
         1.39 % off the p-k one instead of 0.05 %.

@@ -15,7 +15,7 @@ minimized here by Levenberg-Marquardt steps on Kaufman's Jacobian (Golub and Per
 1973; Kaufman 1975). Alternating least squares crawls along the narrow valley the
 nearly collinear lag functions make (thousands of cycles on the bundled DLM tables at
 m = 12); the projected problem does not: on the fighter at m = 12 with fixed roots it
-reaches the fixed-root optimum in 70 steps (0.7 s) where 300 ALS cycles stop 37 % above
+reaches the fixed-root optimum in 70 steps (0.5 s) where 300 ALS cycles stop 37 % above
 it, and Ipopt started there confirms it in 2 iterations. :func:`msopt.fit.fit_nlp` runs
 it after the ALS warm start with ``NLPSettings(varpro_max_iter=...)``.
 """
