@@ -5,11 +5,12 @@ import pytest
 from conftest import exact_model, table_of
 
 import problems
-from msopt.fit import NLPSettings, fit_als, fit_nlp
+from msopt.fit import NLPSettings, default_root_bounds, fit_als, fit_nlp
 from msopt.fit._common import prepare
 from msopt.fit._terms import build_term_system
 from msopt.fit.als import lag_products
-from msopt.fit.varpro import refine_lags
+from msopt.fit.nlp import initial_free_roots
+from msopt.fit.varpro import refine_lags, refine_lags_and_roots
 
 
 def test_recovers_an_exact_model_from_a_perturbed_E():
@@ -38,7 +39,8 @@ def test_reaches_the_fixed_root_optimum_that_als_crawls_to():
     table, W, _ = prepare(p.aero, p.constraints, "normalized")
     D, E, eps, _ = refine_lags(build_term_system(p.aero, table, W, ws.R), ws.E)
     assert ws.eps_total > 0.052 and eps == pytest.approx(0.038328, abs=2e-6)
-    plain = fit_nlp(p.aero, roots=R, constraints=p.constraints)  # default: no projection
+    plain = fit_nlp(p.aero, roots=R, constraints=p.constraints,
+                    settings=NLPSettings(varpro_max_iter=0))  # no projection
     assert plain.success and plain.eps_total == pytest.approx(eps, abs=2e-6)
     assert plain.nit > 500
     fast = fit_nlp(p.aero, roots=R, constraints=p.constraints,
@@ -72,3 +74,74 @@ def test_problem_file_key_reaches_the_fit():
     res = run_fit(p, spec)
     assert res.success and res.nit <= 10
     assert res.eps_total == pytest.approx(0.038328, abs=2e-6)
+
+
+def test_recovers_an_exact_model_from_perturbed_roots_and_E():
+    """A table made by a known minimum-state model (roots -0.2, -0.7, -1.5): from roots
+    off by 15-25 % and E off by 30 %, projection over E and the roots recovers the roots
+    and the products D * E, with eps_t at round-off."""
+    M = exact_model()
+    d = table_of(M)
+    table, W, _ = prepare(d, None, "none")
+    rng = np.random.default_rng(2)
+    E0 = M["E"] * (1 + 0.3 * rng.normal(size=M["E"].shape))
+    R0 = M["R"] * np.array([1.25, 0.85, 1.2])
+    D, E, R, eps, steps = refine_lags_and_roots(d, table, W, R0, E0, bounds=(-4.0, -0.01),
+                                                gap=0.2, max_iter=500)
+    assert eps < 1e-9 and steps > 0
+    np.testing.assert_allclose(R, M["R"], rtol=1e-8)
+    np.testing.assert_allclose(lag_products(D, E), lag_products(M["D"], M["E"]), atol=1e-7)
+    assert eps == pytest.approx(build_term_system(d, table, W, R).eps_total(
+        lag_products(D, E)), abs=1e-12)
+
+
+def test_root_derivative_of_the_reduced_system_matches_finite_differences():
+    """dPsi / dr of the reduced term system (rigid-body slope constraints included) against
+    central differences; b does not depend on the roots."""
+    p = problems.load("transport")
+    table, W, _ = prepare(p.aero, p.constraints, "normalized")
+    assert table.slope_set.any()
+    R = -np.geomspace(0.05, 1.5, 5)
+    s = build_term_system(p.aero, table, W, R, derivative=True)
+    h = 1e-6
+    up = build_term_system(p.aero, table, W, R * (1 + h))
+    dn = build_term_system(p.aero, table, W, R * (1 - h))
+    fd = (up.Psi - dn.Psi) / (2 * h * R)
+    assert np.abs(fd - s.dPsi).max() <= 1e-8 * np.abs(s.dPsi).max()
+    np.testing.assert_array_equal(up.b, s.b)
+
+
+def test_projection_onto_the_feasible_roots_is_the_constrained_least_squares_point():
+    """_RootSet.project against SLSQP on the same problem (bounds and the minimum gap in
+    log(-r)): the same point, feasible, and a feasible point is left where it is."""
+    from scipy.optimize import minimize
+
+    from msopt.fit.varpro import _RootSet
+
+    rs = _RootSet(5, -4.0, -0.02, 0.5)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        u = rng.uniform(-5.0, 2.5, 5)
+        got = rs.project(u)
+        assert np.all(rs.C @ got - rs.d >= -1e-12)
+        ref = minimize(lambda x, u=u: np.sum((x - u) ** 2), rs.project(np.sort(u)),
+                       jac=lambda x, u=u: 2 * (x - u), method="SLSQP", options={"ftol": 1e-14},
+                       constraints={"type": "ineq", "fun": lambda x: rs.C @ x - rs.d,
+                                    "jac": lambda x: rs.C})
+        np.testing.assert_allclose(got, ref.x, atol=1e-6)
+        np.testing.assert_array_equal(rs.project(got), got)
+
+
+def test_free_root_projection_on_the_fighter_ends_on_the_gap_chain_at_the_joint_optimum():
+    """Fighter m = 12, free roots, gap 0.5: the projection over E and the roots reaches the
+    joint NLP's optimum (0.038328, every root on the gap chain from -2 k_max, which is
+    also the fixed-root case above) from the default start's ALS warm start."""
+    p = problems.load("fighter")
+    table, W, _ = prepare(p.aero, p.constraints, "normalized")
+    lo, hi = default_root_bounds(p.aero, table)
+    R0 = initial_free_roots(p.aero, 12, lo, hi, 0.5)
+    ws = fit_als(p.aero, roots=R0, constraints=table, weighting=W, max_cycles=300, rtol=1e-10)
+    D, E, R, eps, _ = refine_lags_and_roots(p.aero, table, W, ws.R, ws.E, bounds=(lo, hi),
+                                            gap=0.5, max_iter=400)
+    assert ws.eps_total > 0.05 and eps == pytest.approx(0.038328, abs=2e-6)
+    np.testing.assert_allclose(R, -5.0 / 1.5 ** np.arange(11, -1, -1), rtol=1e-9)

@@ -36,7 +36,7 @@ from scipy.linalg import null_space
 from ..aero import AeroData
 from ..constraints import ConstraintTable
 
-__all__ = ["TermSystem", "build_term_system", "lag_basis"]
+__all__ = ["TermSystem", "build_term_system", "lag_basis", "lag_basis_derivative"]
 
 
 def lag_basis(k: np.ndarray, roots: np.ndarray) -> np.ndarray:
@@ -48,6 +48,17 @@ def lag_basis(k: np.ndarray, roots: np.ndarray) -> np.ndarray:
     r = np.asarray(roots, dtype=float)[None, :]
     den = k**2 + r**2
     return np.vstack([k**2 / den, -k * r / den])
+
+
+def lag_basis_derivative(k: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """Derivative of :func:`lag_basis` with respect to each root: shape (2 n_k, m).
+
+    ``d Re / dr = -2 k^2 r / (k^2 + r^2)^2``, ``d Im / dr = -k (k^2 - r^2) / (k^2 + r^2)^2``.
+    """
+    k = np.asarray(k, dtype=float)[:, None]
+    r = np.asarray(roots, dtype=float)[None, :]
+    den = (k**2 + r**2) ** 2
+    return np.vstack([-2.0 * k**2 * r / den, -k * (k**2 - r**2) / den])
 
 
 def coefficient_basis(k: np.ndarray) -> np.ndarray:
@@ -77,6 +88,9 @@ class TermSystem:
     alpha : ndarray, shape (n_rows, n_cols, 3)
     Gamma : ndarray, shape (n_rows, n_cols, 3, m)
     roots : ndarray, shape (m,)
+    dPsi : ndarray, shape (n_rows, n_cols, 2 n_k, m), or None
+        ``d Psi[..., p] / d r_p`` (column p of Psi depends on root p only), when built
+        with ``derivative=True``.
     """
 
     b: np.ndarray
@@ -84,6 +98,7 @@ class TermSystem:
     alpha: np.ndarray
     Gamma: np.ndarray
     roots: np.ndarray
+    dPsi: np.ndarray | None = None
 
     def residual(self, v: np.ndarray) -> np.ndarray:
         """Weighted residuals ``b - Psi v`` for lag coefficients v (n_rows, n_cols, m)."""
@@ -99,21 +114,26 @@ class TermSystem:
 
 
 def build_term_system(
-    data: AeroData, table: ConstraintTable, W: np.ndarray, roots: np.ndarray
+    data: AeroData, table: ConstraintTable, W: np.ndarray, roots: np.ndarray, *,
+    derivative: bool = False,
 ) -> TermSystem:
-    """Reduce every term to ``(b, Psi, alpha, Gamma)`` for the given roots."""
+    """Reduce every term to ``(b, Psi, alpha, Gamma)`` for the given roots; with
+    ``derivative`` also ``dPsi``, the derivative of each column of Psi with respect to
+    its root (the reduction is linear in the lag basis and the constraint rows)."""
     roots = np.asarray(roots, dtype=float)
     n_k, n_r, n_c = data.Q.shape
     m = roots.size
     L = 2 * n_k
     Z = coefficient_basis(data.k)
     Phi = lag_basis(data.k, roots)
+    dPhi = lag_basis_derivative(data.k, roots) if derivative else None
     y = np.concatenate([data.Q.real, data.Q.imag], axis=0).transpose(1, 2, 0)  # (n_r,n_c,L)
     w = np.concatenate([W, W], axis=0).transpose(1, 2, 0)
     b = np.empty((n_r, n_c, L))
     Psi = np.empty((n_r, n_c, L, m))
     alpha = np.empty((n_r, n_c, 3))
     Gamma = np.empty((n_r, n_c, 3, m))
+    dPsi = np.empty((n_r, n_c, L, m)) if derivative else None
     sig = table.signature()
     for code in np.unique(sig):
         sel = sig == code
@@ -121,6 +141,7 @@ def build_term_system(
         rows = table.rows(i0, j0)
         H = np.zeros((len(rows), 3))
         Hv = np.zeros((len(rows), m))
+        dHv = np.zeros((len(rows), m))
         data_rows = []
         for r, (kind, idx) in enumerate(rows):
             if kind == "a2":
@@ -132,11 +153,14 @@ def build_term_system(
             elif kind == "slope":  # A1 - sum_p v_p / r_p = slope_target
                 H[r, 1] = 1.0
                 Hv[r] = -1.0 / roots
+                dHv[r] = 1.0 / roots**2
                 data_rows.append(table.slope_target)
             else:
                 row = idx if kind == "re" else n_k + idx
                 H[r] = Z[row]
                 Hv[r] = Phi[row]
+                if derivative:
+                    dHv[r] = dPhi[row]
                 data_rows.append(row)
         ys = y[sel]  # (T, L)
         ws = w[sel]
@@ -155,6 +179,7 @@ def build_term_system(
             N = np.eye(3)
         y1 = ws * (ys - c @ (Z @ Hp).T)  # (T, L)
         Phi1 = ws[:, :, None] * (Phi - Z @ Hp @ Hv)[None]  # (T, L, m)
+        dPhi1 = ws[:, :, None] * (dPhi - Z @ Hp @ dHv)[None] if derivative else None
         a_part = c @ Hp.T  # (T, 3)
         G_part = np.broadcast_to(-(Hp @ Hv), (T, 3, m))
         p = N.shape[1]
@@ -165,10 +190,15 @@ def build_term_system(
             z_P = np.einsum("tpl,tlm->tpm", Z2p, Phi1)
             y1 = y1 - np.einsum("tlp,tp->tl", Z2, z_y)
             Phi1 = Phi1 - np.einsum("tlp,tpm->tlm", Z2, z_P)
+            if derivative:
+                dPhi1 = dPhi1 - np.einsum("tlp,tpm->tlm", Z2,
+                                          np.einsum("tpl,tlm->tpm", Z2p, dPhi1))
             a_part = a_part + z_y @ N.T
             G_part = G_part - np.einsum("ap,tpm->tam", N, z_P)
         b[sel] = y1
         Psi[sel] = Phi1
         alpha[sel] = a_part
         Gamma[sel] = G_part
-    return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots)
+        if derivative:
+            dPsi[sel] = dPhi1
+    return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots, dPsi=dPsi)

@@ -1,4 +1,4 @@
-"""Variable projection for the fixed-root minimum-state fit: E optimized, D eliminated.
+"""Variable projection for the minimum-state fit: D eliminated, E (and the roots) optimized.
 
 For fixed roots every term reduces to ``|| b_ij - Psi_ij v_ij ||`` with
 ``v_ij = D_i * E_j`` elementwise (:mod:`msopt.fit._terms`: the coefficients A0-A2 and
@@ -16,8 +16,14 @@ minimized here by Levenberg-Marquardt steps on Kaufman's Jacobian (Golub and Per
 nearly collinear lag functions make (thousands of cycles on the bundled DLM tables at
 m = 12); the projected problem does not: on the fighter at m = 12 with fixed roots it
 reaches the fixed-root optimum in 70 steps (0.5 s) where 300 ALS cycles stop 37 % above
-it, and Ipopt started there confirms it in 2 iterations. :func:`msopt.fit.fit_nlp` runs
-it after the ALS warm start with ``NLPSettings(varpro_max_iter=...)``.
+it, and Ipopt started there confirms it in 2 iterations.
+
+With free roots (:func:`refine_lags_and_roots`) the roots join E as unknowns, in
+``u = log(-r)`` where the bounds and the minimum gap are linear; ``Psi`` depends on
+each root through its own column only (``TermSystem.dPsi``). The steps respect the
+root constraints by an active set on those already met with equality and a projection
+back onto the feasible roots. :func:`msopt.fit.fit_nlp` runs it after each ALS warm
+start (``NLPSettings(varpro_max_iter=200)`` by default) and hands the result to Ipopt.
 """
 
 from __future__ import annotations
@@ -25,9 +31,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
-from ._terms import TermSystem
+from ._terms import TermSystem, build_term_system
 
-__all__ = ["refine_lags"]
+__all__ = ["refine_lags", "refine_lags_and_roots"]
 
 
 def _solve_D(b, Psi, E):
@@ -43,6 +49,168 @@ def _solve_D(b, Psi, E):
     D = np.linalg.solve(Rr, c[..., None])[..., 0]
     r = bb - np.einsum("ilm,im->il", Q, c)
     return D, Q, r.reshape(n_r, n_c, L), float(np.sum(r**2))
+
+
+def _normal_equations(Psi, T, D, E, Q, r):
+    """Kaufman's ``J^T J`` and ``J^T r`` of the projected residual.
+
+    Unknowns: E (p-major, ``(p, j)``), then, when ``T`` (the derivative of Psi with
+    respect to each root's own parameter, shape of Psi) is given, one per root. With
+    ``U`` the Jacobian of the residual before projection, ``J = -(I - Q Q^T) U`` row by
+    row, so ``J^T J = U^T U - (Q^T U)^T (Q^T U)`` and ``J^T r = -U^T r`` (r is
+    orthogonal to Q).
+    """
+    n_r, n_c, L, m = Psi.shape
+    PsiT = Psi.swapaxes(2, 3)  # (n_r, n_c, m, L)
+    Q4 = Q.reshape(n_r, n_c, L, m)
+    G = PsiT @ Q4  # G[i, j, p, q] = Psi_ij[:, p] . Q_ij[:, q]
+    K = (D[:, None, :, None] * G).transpose(0, 3, 2, 1).reshape(n_r * m, m * n_c)
+    n_e = m * n_c
+    n_u = 0 if T is None else m
+    UtU = np.zeros((n_e + n_u, n_e + n_u))
+    jj = np.arange(n_c)
+    EE = UtU[:n_e, :n_e].reshape(m, n_c, m, n_c)
+    EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PsiT @ Psi)
+    rT = (PsiT @ r[..., None])[..., 0]  # (n_r, n_c, m)
+    g = -np.einsum("ip,ijp->pj", D, rT).ravel()
+    if T is not None:
+        TT = T.swapaxes(2, 3)
+        Ku = np.einsum("ijpq,pj,ip->iqp", TT @ Q4, E, D).reshape(n_r * m, m)
+        K = np.hstack([K, Ku])
+        UtU[:n_e, n_e:] = np.einsum("ip,iq,qj,ijpq->pjq", D, D, E, PsiT @ T).reshape(n_e, m)
+        UtU[n_e:, :n_e] = UtU[:n_e, n_e:].T
+        UtU[n_e:, n_e:] = np.einsum("ip,iq,pj,qj,ijpq->pq", D, D, E, E, TT @ T)
+        gu = -np.einsum("ip,pj,ijp->p", D, E, (TT @ r[..., None])[..., 0])
+        g = np.concatenate([g, gu])
+    return UtU - K.T @ K, g
+
+
+class _RootSet:
+    """The feasible roots ``lo <= r_p <= hi``, ``r_{p+1} <= (1 + gap) r_p`` in the
+    parameters ``u_p = log(-r_p)`` (increasing), where every constraint is linear,
+    ``C u >= d``: ``u_0 >= log(-hi)``, ``-u_{m-1} >= -log(-lo)``,
+    ``u_p - u_{p-1} >= log(1 + gap)``."""
+
+    def __init__(self, m, lo, hi, gap):
+        self.m, self.lo, self.hi = m, lo, hi
+        self.a, self.b, self.G = np.log(-hi), np.log(-lo), np.log1p(gap)
+        C = np.zeros((m + 1, m))
+        C[0, 0] = 1.0
+        C[1, m - 1] = -1.0
+        for p in range(1, m):
+            C[p + 1, p], C[p + 1, p - 1] = 1.0, -1.0
+        self.C = C
+        self.d = np.r_[self.a, -self.b, np.full(m - 1, self.G)]
+
+    def roots(self, u):
+        return np.clip(-np.exp(u), self.lo, self.hi)
+
+    def project(self, u):
+        """Euclidean projection onto the feasible set: with ``y_p = u_p - p G`` the set
+        is y nondecreasing within ``[a, b - (m - 1) G]``, whose projection is the
+        isotonic fit clipped to that interval."""
+        shift = self.G * np.arange(self.m)
+        y = np.clip(_isotonic(u - shift), self.a, self.b - (self.m - 1) * self.G)
+        return y + shift
+
+    def tight(self, u, tol=1e-9):
+        return [int(c) for c in np.flatnonzero(self.C @ u - self.d <= tol)]
+
+
+def _isotonic(y: np.ndarray) -> np.ndarray:
+    """Least-squares nondecreasing fit to y (pool adjacent violators)."""
+    vals, counts = [], []
+    for v in y:
+        vals.append(float(v))
+        counts.append(1)
+        while len(vals) > 1 and vals[-2] > vals[-1]:
+            c = counts[-2] + counts[-1]
+            vals[-2] = (vals[-2] * counts[-2] + vals[-1] * counts[-1]) / c
+            counts[-2] = c
+            vals.pop()
+            counts.pop()
+    return np.repeat(vals, counts)
+
+
+def _qp_step(cf, g, C, tight, active):
+    """Minimize the Levenberg-Marquardt model ``g^T x + x^T H x / 2`` (H factorized in
+    ``cf``) subject to ``C x_u >= 0`` for the tight root constraints, by a primal active
+    set from ``active``: equality on the active rows (multipliers by the Schur
+    complement), rows the step would cross added, rows with negative multipliers
+    released. Returns the step and the active set."""
+    n_u = C.shape[1]
+    n = g.size
+    Hg = cho_solve(cf, g)
+    active = [c for c in active if c in tight]
+    for _ in range(2 * len(tight) + 2):
+        if active:
+            Ca = np.zeros((len(active), n))
+            Ca[:, n - n_u:] = C[active]
+            HC = cho_solve(cf, Ca.T)
+            lam = np.linalg.lstsq(Ca @ HC, Ca @ Hg, rcond=None)[0]
+            x = HC @ lam - Hg
+        else:
+            lam = np.zeros(0)
+            x = -Hg
+        cu = C @ x[n - n_u:]
+        cross = [c for c in tight if c not in active and cu[c] < -1e-12 * (1 + abs(x).max())]
+        if cross:
+            active = active + cross
+            continue
+        if lam.size and lam.min() < 0:
+            active = [c for i, c in enumerate(active) if i != int(np.argmin(lam))]
+            continue
+        break
+    return x, active
+
+
+def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
+    """Levenberg-Marquardt on the projected problem over E (and u, the root parameters,
+    when ``rs`` is a :class:`_RootSet`); damping by the gain ratio (Nielsen 1999)."""
+    m = E.shape[0]
+    cur = evaluate(u, E)
+    if cur is None:
+        raise ValueError("variable projection: the starting E makes a row of D undetermined")
+    steps, lam, nu, active = 0, 1e-3, 2.0, []
+    for _ in range(int(max_iter)):
+        Psi, T, D, Q, r, f = cur
+        JtJ, g = _normal_equations(Psi, T, D, E, Q, r)
+        dg = np.maximum(np.diag(JtJ), 1e-14 * max(float(np.diag(JtJ).max()), 1e-300))
+        tight = rs.tight(u) if rs is not None else []
+        while True:
+            try:  # J^T J + lam diag is symmetric positive definite
+                cf = cho_factor(JtJ + lam * np.diag(dg))
+            except (np.linalg.LinAlgError, ValueError):
+                cf = None
+            new = None
+            if cf is not None:
+                if rs is None:
+                    x = -cho_solve(cf, g)
+                else:
+                    x, active = _qp_step(cf, g, rs.C, tight, active)
+                E_new = E + x[: E.size].reshape(m, -1)
+                u_new = u if rs is None else rs.project(u + x[E.size:])
+                new = evaluate(u_new, E_new)
+            if new is not None and new[5] < f:
+                pred = -(2.0 * g @ x + x @ JtJ @ x)  # model reduction of ||r||^2
+                rho = (f - new[5]) / pred if pred > 0 else 0.0
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                lam, nu = max(lam, 1e-12), 2.0
+                break
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e12:
+                return cur, E, u, steps
+        gain = (f - new[5]) / f
+        cur, u = new, u_new
+        # rows of E to unit norm, D rescaled: the same products, Q and residuals
+        norm = np.linalg.norm(E_new, axis=1)
+        E = E_new / norm[:, None]
+        cur = cur[:2] + (cur[2] * norm,) + cur[3:]
+        steps += 1
+        if gain < rtol:
+            break
+    return cur, E, u, steps
 
 
 def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
@@ -72,44 +240,59 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
         Accepted steps.
     """
     b, Psi = system.b, system.Psi
-    n_r, n_c, L, m = Psi.shape
-    E = np.array(E, dtype=float)
-    start = _solve_D(b, Psi, E)
-    if start is None:
-        raise ValueError("refine_lags: the starting E makes a row of D undetermined")
-    D, Q, r, f = start
-    PsiT = Psi.swapaxes(2, 3)  # (n_r, n_c, m, L)
-    PtP = PsiT @ Psi
-    lam = 1e-3
-    steps = 0
-    for _ in range(int(max_iter)):
-        # Kaufman's J^T J: block-diagonal part per column j, minus the projected part
-        G = PsiT @ Q.reshape(n_r, n_c, L, m)  # G[i, j, p, q] = Psi_ij[:, p] . Q_ij[:, q]
-        K = (D[:, None, :, None] * G).transpose(0, 3, 2, 1).reshape(n_r * m, m * n_c)
-        JtJ = -(K.T @ K)  # unknowns (p, j), p-major
-        jj = np.arange(n_c)
-        JtJ.reshape(m, n_c, m, n_c)[:, jj, :, jj] += np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
-        g = -np.einsum("ip,ijp->pj", D, (PsiT @ r[..., None])[..., 0]).ravel()  # J^T r
-        dg = np.maximum(np.diag(JtJ), 1e-14 * max(float(np.diag(JtJ).max()), 1e-300))
-        while True:
-            try:  # J^T J + lam diag is symmetric positive definite
-                step = cho_solve(cho_factor(JtJ + lam * np.diag(dg)), -g)
-            except (np.linalg.LinAlgError, ValueError):
-                step = None
-            new = None if step is None else _solve_D(b, Psi, E + step.reshape(m, n_c))
-            if new is not None and new[3] < f:
-                lam = max(lam / 3.0, 1e-12)
-                break
-            lam *= 4.0
-            if lam > 1e12:
-                return D, E, float(np.sqrt(f)), steps
-        gain = (f - new[3]) / f
-        D, Q, r, f = new
-        # rows of E to unit norm, D rescaled: the same products, Q and residuals
-        norm = np.linalg.norm(E + step.reshape(m, n_c), axis=1)
-        E = (E + step.reshape(m, n_c)) / norm[:, None]
-        D = D * norm
-        steps += 1
-        if gain < rtol:
-            break
-    return D, E, float(np.sqrt(f)), steps
+
+    def evaluate(u, E):
+        out = _solve_D(b, Psi, E)
+        return None if out is None else (Psi, None, *out)
+
+    cur, E, _, steps = _levenberg_marquardt(evaluate, np.array(E, dtype=float), None, None,
+                                            max_iter, rtol)
+    return cur[2], E, float(np.sqrt(cur[5])), steps
+
+
+def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rtol=1e-10):
+    """Lower the total error of Eq. 30 over E and the roots, D eliminated.
+
+    The projected problem of :func:`refine_lags` with the roots as further unknowns,
+    in ``u = log(-r)`` (relative steps; the bounds and the minimum gap of
+    :class:`msopt.fit.NLPSettings` are linear there, and ``d Psi / d u_p = r_p
+    d Psi / d r_p``, :class:`~msopt.fit._terms.TermSystem`). Each Levenberg-Marquardt
+    step keeps the root constraints already met with equality that it would cross (an
+    active set) and is projected back onto the feasible roots; steps that do not lower
+    the error are refused.
+
+    Parameters
+    ----------
+    data, table, W
+        The table, its resolved constraints and the weights.
+    R : ndarray, shape (m,)
+        Starting roots inside ``bounds`` and ``gap``.
+    E : ndarray, shape (m, n_cols)
+        Starting E (rows in the order of R).
+    bounds : (float, float)
+        ``(lo, hi)`` of the roots, ``lo < hi < 0``.
+    gap : float
+        Minimum relative separation ``r_{p+1} <= (1 + gap) r_p``.
+    max_iter, rtol
+        As for :func:`refine_lags`.
+
+    Returns
+    -------
+    D, E, R, eps, steps
+        As for :func:`refine_lags`, with the roots R sorted nearest zero first (and D,
+        E in that order).
+    """
+    R = np.asarray(R, dtype=float)
+    order = np.argsort(-R, kind="stable")
+    R, E = R[order], np.array(E, dtype=float)[order]
+    lo, hi = bounds
+    rs = _RootSet(R.size, float(lo), float(hi), float(gap))
+
+    def evaluate(u, E):
+        roots = rs.roots(u)
+        sysR = build_term_system(data, table, W, roots, derivative=True)
+        out = _solve_D(sysR.b, sysR.Psi, E)
+        return None if out is None else (sysR.Psi, sysR.dPsi * roots, *out)
+
+    cur, E, u, steps = _levenberg_marquardt(evaluate, E, np.log(-R), rs, max_iter, rtol)
+    return cur[2], E, rs.roots(u), float(np.sqrt(cur[5])), steps
