@@ -186,11 +186,10 @@ def bench_f():
     from msopt.build import build
 
     text = Path(problems.__file__).with_name("roll_wing.toml").read_text()
-    base = text.replace("n_roots = 8", "n_roots = 6")
-    phys = base.replace('method = "normalized"', 'method = "physical"\nvelocity = 5400.0\n'
-                                                 'min_gain = 0.001')
-    if base == text or phys == base:  # the problem file changed: say so, do not time m = 8
-        raise RuntimeError("roll_wing.toml no longer has 'n_roots = 8' and a normalized "
+    phys = text.replace("n_roots = 8", "n_roots = 6")
+    base = phys.replace('method = "physical"', 'method = "normalized"')
+    if phys == text or phys == base:  # the problem file changed: say so, do not time m = 8
+        raise RuntimeError("roll_wing.toml no longer has 'n_roots = 8' and a physical "
                            "[weighting] method: update bench_f")
     print("(f) roll wing, m = 6, free roots: normalized against physical weights (build)")
     out = {}

@@ -83,8 +83,9 @@ class FitSpec:
         NLP: Ipopt's convergence tolerance (on the objective scaled to 1 at the warm
         start).
     varpro_max_iter : int
-        NLP: Levenberg-Marquardt steps of variable projection after each ALS warm
-        start (0, the default: none; :mod:`msopt.fit.varpro`).
+        NLP: Levenberg-Marquardt steps of variable projection (over E and, with free
+        roots, the roots) after each ALS warm start (default 200; 0: none, Ipopt from
+        the ALS warm start; :mod:`msopt.fit.varpro`).
     preserve_flutter : {"none", "all", "first"}
         NLP: constrain the fit to reproduce the p-k flutter points of the speed sweep
         (all crossings or the first); the problem file also takes true / false.
@@ -117,7 +118,7 @@ class FitSpec:
     max_iter: int = _opt(3000, "Ipopt iteration cap per start", methods=("nlp",))
     tol: float = _opt(1e-9, "Ipopt convergence tolerance (objective scaled to 1 at the warm "
                       "start)", methods=("nlp",))
-    varpro_max_iter: int = _opt(0, "variable-projection steps after each ALS warm start "
+    varpro_max_iter: int = _opt(200, "variable-projection steps after each ALS warm start "
                                 "(0: none)", methods=("nlp",))
     preserve_flutter: Literal["none", "all", "first"] = _opt(
         "none", "keep the p-k flutter points of the speed sweep (all, or the first)",

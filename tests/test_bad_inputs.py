@@ -119,8 +119,9 @@ def _interrupt(args, delay, cwd):
 
 @pytest.mark.parametrize("args, delay, words", [
     (("fit", "ha145b", "--method", "nlp", "--free-roots", "--lags", "8", "--starts", "3",
-      "--out", "fit.npz"), 3.0, "interrupted during the NLP solve"),
-    (("compare", "ha145b", "--lags", "2:9", "--jobs", "2"), 5.0, "interrupted"),
+      "--varpro-max-iter", "0", "--out", "fit.npz"), 3.0, "interrupted during the NLP solve"),
+    (("compare", "ha145b", "--lags", "2:9", "--jobs", "2", "--varpro-max-iter", "0"), 5.0,
+     "interrupted"),
     (("build", "--out", "b"), 3.0, "the build is incomplete"),
 ])
 def test_ctrl_c_stops_within_a_second(tmp_path, args, delay, words):

@@ -150,11 +150,12 @@ def test_transport_nlp_fit_then_statespace_flutter(tmp_path):
 def test_max_iter_reaches_the_nlp_and_max_cycles_the_als():
     """--max-iter caps Ipopt (and only applies to the NLP); --max-cycles caps ALS."""
     base = ("fit", "ha145b", "--lags", "6", "--json")
-    capped = json.loads(run(*base, "--method", "nlp", "--free-roots", "--max-iter", "5").stdout)
+    nlp = ("--method", "nlp", "--free-roots", "--varpro-max-iter", "0")  # Ipopt from ALS
+    capped = json.loads(run(*base, *nlp, "--max-iter", "5").stdout)
     assert capped["solver_status"] == "Maximum_Iterations_Exceeded"
     assert capped["iterations"] == 5 and not capped["success"]
     assert capped["max_constraint_violation"] < 1e-9  # the capped point, made feasible
-    full = json.loads(run(*base, "--method", "nlp", "--free-roots").stdout)
+    full = json.loads(run(*base, *nlp).stdout)
     assert full["solver_status"] == "Solve_Succeeded" and full["eps_total"] < capped["eps_total"]
     assert any(a != "free" for a in full["root_activity"])
     als = json.loads(run(*base, "--method", "als", "--max-cycles", "7").stdout)

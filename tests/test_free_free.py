@@ -14,7 +14,7 @@ import problems
 from msopt import AeroData, Constraints, Problem, Structure
 from msopt.aero import rigid_body_modes
 from msopt.ase import FlightCondition, ase_model
-from msopt.fit import fit_als, fit_nlp, slope_at_zero
+from msopt.fit import NLPSettings, fit_als, fit_nlp, slope_at_zero
 from msopt.flutter import _zero_crossings, compare_flutter, pk_flutter, statespace_flutter
 from msopt.io import read_npz, write_npz
 from msopt.rigid import low_frequency, rigid_kinematics
@@ -271,7 +271,8 @@ def test_transport_state_space_keeps_the_zero_roots(transport):
 def test_fighter_state_space_flutter_within_one_percent(fighter):
     """fighter.toml's fit (free roots, 10 lags, matched at k = 0.3 near the flutter k)."""
     cons = Constraints(kf=0.3, kg=0.3)
-    fit = fit_nlp(fighter.aero, lags=10, constraints=cons, free_roots=True)
+    fit = fit_nlp(fighter.aero, lags=10, constraints=cons, free_roots=True,
+                  settings=NLPSettings(varpro_max_iter=0))
     V = np.linspace(150.0, 450.0, 61)
     pk = pk_flutter(fighter.aero, fighter.structure, fighter.rho, V).first()
     ss = statespace_flutter(fit, fighter.structure, rho=fighter.rho, velocities=V)

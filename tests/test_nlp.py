@@ -65,11 +65,15 @@ def test_fixed_roots_leave_the_als_plateau_on_ha145b():
     ws = fit_als(p.aero, roots=r6, constraints=p.constraints, D0=default_D(10, 6),
                  max_cycles=300, rtol=1e-10)  # the paper's initial D: its basin holds the
     assert ws.status == "cycle cap"  # optimum below
-    res = fit_nlp(p.aero, roots=r6, constraints=p.constraints, warm_start=ws)
+    res = fit_nlp(p.aero, roots=r6, constraints=p.constraints, warm_start=ws,
+                  settings=NLPSettings(varpro_max_iter=0))
     assert res.success, res.message
     assert res.warm_start_eps > 0.1538
     assert res.eps_total == pytest.approx(HA145B_M6_FIXED, abs=2e-6)
     assert res.max_constraint_violation <= rel_tol(p.aero, 1e-8)
+    fast = fit_nlp(p.aero, roots=r6, constraints=p.constraints, warm_start=ws)  # projected
+    assert fast.success and fast.warm_start_eps < 0.1538 and fast.nit < res.nit
+    assert fast.eps_total == pytest.approx(HA145B_M6_FIXED, abs=2e-6)
 
 
 def test_free_roots_ha145b_beat_fixed_by_a_quarter():
@@ -128,14 +132,14 @@ def test_capped_physical_weighted_run_is_reproducible():
             "h = problems.load('ha145b')\n"
             "pw = PhysicalWeighting(h.structure, rho=h.rho, V=9000.0)\n"
             "r = msopt.fit_nlp(h.aero, lags=4, constraints=h.constraints, weighting=pw,\n"
-            "                  free_roots=True, settings=NLPSettings(max_iter=80))\n"
+            "                  free_roots=True, settings=NLPSettings(max_iter=20))\n"
             "print(r.solver_status, r.nit, r.eps_total.hex(), r.D.tobytes().hex())\n")
     root = Path(__file__).resolve().parents[1]
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            cwd=root, timeout=300) for _ in range(2)]
     for r in runs:
         assert r.returncode == 0, r.stderr
-    assert runs[0].stdout.split()[:2] == ["Maximum_Iterations_Exceeded", "80"]
+    assert runs[0].stdout.split()[:2] == ["Maximum_Iterations_Exceeded", "20"]
     assert runs[0].stdout == runs[1].stdout
 
 
@@ -143,7 +147,7 @@ def test_never_worse_than_warm_start():
     p = problems.load("ha145b")
     with pytest.warns(RuntimeWarning, match="Ipopt status Maximum_Iterations_Exceeded"):
         res = fit_nlp(p.aero, lags=6, constraints=p.constraints,
-                      settings=NLPSettings(max_iter=2, warm_start_cycles=50))
+                      settings=NLPSettings(max_iter=2, warm_start_cycles=50, varpro_max_iter=0))
     assert not res.success
     assert res.eps_total <= res.warm_start_eps * (1 + 1e-12)
     assert res.max_constraint_violation <= rel_tol(p.aero, 1e-8)
@@ -273,10 +277,12 @@ def test_warm_start_and_callback():
     p = problems.load("typical_section")
     als = fit_als(p.aero, lags=3)
     seen = []
-    res = fit_nlp(p.aero, roots=als.roots, warm_start=als,
+    res = fit_nlp(p.aero, roots=als.roots, warm_start=als, settings=NLPSettings(varpro_max_iter=0),
                   callback=lambda i, n, rec: seen.append((i, n, rec["status"])))
     assert seen == [(0, 1, "Solve_Succeeded")]
     assert res.warm_start_eps == als.eps_total
+    refined = fit_nlp(p.aero, roots=als.roots, warm_start=als)  # projected: never above it
+    assert refined.warm_start_eps <= als.eps_total
     with pytest.raises(ValueError, match="warm_start must be a minimum-state fit"):
         fit_nlp(p.aero, roots=[-0.2, -0.5, -1.0], warm_start=als)
 
@@ -416,7 +422,7 @@ def test_capped_runs_keep_their_progress_and_repeat_exactly():
     """A run stopped at the iteration cap returns its own point made feasible (not the
     warm start), and the same inputs give the same numbers."""
     p = problems.load("ha145b")
-    s = NLPSettings(max_iter=60)
+    s = NLPSettings(max_iter=60, varpro_max_iter=0)
     with pytest.warns(RuntimeWarning, match="not converged"):
         a = fit_nlp(p.aero, lags=8, constraints=p.constraints, free_roots=True, settings=s)
     with pytest.warns(RuntimeWarning, match="not converged"):

@@ -54,7 +54,7 @@ from .custom import (
     term_mask,
 )
 from .result import FitResult, SolverStats, StartRecord, finish_result
-from .varpro import refine_lags
+from .varpro import refine_lags, refine_lags_and_roots
 
 __all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots",
            "root_activity"]
@@ -94,16 +94,15 @@ class NLPSettings:
         ALS cycles for the warm start of each start.
     varpro_max_iter : int
         After the ALS warm start, at most this many Levenberg-Marquardt steps of
-        variable projection at the start's roots (E optimized, D eliminated:
-        :mod:`msopt.fit.varpro`), which leave the narrow valley where ALS and Newton
-        steps on D and E together crawl. Default 0 (off). Measured with 200, free
-        roots, one start (``farm-bench`` medians of whole processes): fighter m = 12 44
-        Ipopt iterations, 1.42 s, against 1135, 13.2 s (the same eps_t 0.038328);
-        transport m = 12 71 iterations, 7.0 s, eps_t 1.5536, against 1590, 98.6 s,
-        1.6018; HA145B m = 6 314 iterations against 350 (the same eps_t). It can also end in another
-        local optimum: fighter m = 8 0.0471 against 0.0456, and the fighter build
-        (m = 10, kf = kg = 0.3) 0.05443 against 0.05480 but with its flutter speed
-        1.39 % off the p-k one instead of 0.05 %.
+        variable projection (:mod:`msopt.fit.varpro`: D eliminated, E and, with free
+        roots, the roots optimized within their bounds and gap), which leave the
+        narrow valley where ALS and Newton steps on D and E together crawl; Ipopt
+        then starts at or near the optimum. Default 200; 0 turns it off (Ipopt from
+        the ALS warm start). Not applied with ``extra`` constraints, which the
+        projection does not know. It can end in another local optimum than Ipopt from
+        ALS: the fighter at m = 10 (kf = kg = 0.3) reaches eps_t 0.05443 against
+        0.05480 with the same roots, but a state-space flutter speed 1.39 % off the p-k
+        one instead of 0.05 % (README, benchmarks (b)-(e) for the figures).
     min_gap : float
         Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``
         (default 0.5: each root at least 1.5 times the one before). Close roots make
@@ -133,7 +132,7 @@ class NLPSettings:
     gn_constraint_curvature: bool = True
     ipopt_options: dict = field(default_factory=dict)
     blas_threads: int = 1
-    varpro_max_iter: int = 0
+    varpro_max_iter: int = 200
 
     def __post_init__(self) -> None:
         for name in ("blas_threads", "varpro_max_iter"):
@@ -865,8 +864,9 @@ def fit_nlp(
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ws = fit_als(data, roots=rs, constraints=table, weighting=W,
                              max_cycles=settings.warm_start_cycles, rtol=1e-10)
-        if settings.varpro_max_iter:
-            ws = _projected(data, table, W, ws, settings.varpro_max_iter)
+        if settings.varpro_max_iter and not extra:
+            ws = _projected(data, table, W, ws, settings.varpro_max_iter,
+                            (lo, hi, settings.min_gap) if free_roots else None)
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
         ws_viol, _ = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol
@@ -889,24 +889,30 @@ def fit_nlp(
                 x, eps, viol = xp, eps_p, vp
         status = str(stats.get("return_status", "unknown"))
         ok = bool(stats.get("success", False))
+        # Ipopt started at an optimum (the projected warm start often is one) may end a
+        # round-off above it or find no direction that lowers it: that confirms it
+        feasible = viol <= feas_tol
+        at_start = feasible and eps <= ws.eps_total * (1 + 1e-6)
+        converged = (ok and feasible) or (
+            at_start and status == "Search_Direction_Becomes_Too_Small")
         rec = StartRecord(
             start=int(s_idx), initial_roots=rs, warm_start_eps=float(ws.eps_total),
             eps_total=float(eps), roots=builder.unpack(x)[2], status=str(status),
-            success=bool(ok), iterations=int(stats.get("iter_count", 0)),
+            success=bool(converged), iterations=int(stats.get("iter_count", 0)),
             constraint_violation=float(viol), time_s=time.perf_counter() - ts,
         )
         records.append(rec)
         if callback is not None:
             callback(s_idx, len(start_roots), rec)
         log.info("start %d: ALS eps %.6g -> NLP eps %.6g (%s)", s_idx, ws.eps_total, eps, status)
-        feasible = viol <= feas_tol
-        cand = {"x": x, "eps": eps, "ok": ok and feasible, "feasible": feasible, "status": status,
+        cand = {"x": x, "eps": eps, "ok": converged, "feasible": feasible, "status": status,
                 "stats": stats, "ws": ws, "ws_feasible": ws_feasible, "extra_v": extra_v,
                 "viol": viol, "start": s_idx}
         # the warm start is a candidate too: the result is never worse than it
-        if ws_feasible and (not feasible or eps > ws.eps_total * (1 + 1e-9)):
-            cand.update(x=x0, eps=float(ws.eps_total), ok=False, feasible=True,
-                        viol=ws_viol, extra_v=builder.violations(x0)[1], fell_back=True)
+        if ws_feasible and (not feasible or eps > ws.eps_total):
+            cand.update(x=x0, eps=float(ws.eps_total), feasible=True, viol=ws_viol,
+                        extra_v=builder.violations(x0)[1], fell_back=not converged,
+                        ipopt_eps=eps)
         if best is None or _better(cand, best):
             best = cand
 
@@ -918,11 +924,16 @@ def fit_nlp(
     if best.get("fell_back"):
         msg = (
             f"Ipopt status {best['status']}: its point was infeasible or worse than the warm "
-            f"start; the result is the ALS warm start. Hint: raise NLPSettings.max_iter, try "
+            f"start; the result is the warm start. Hint: raise NLPSettings.max_iter, try "
             f"more starts, or check the constraints"
         )
     elif best["ok"]:
         msg = f"Ipopt: {best['status']}"
+        if best["status"] == "Search_Direction_Becomes_Too_Small":
+            msg += " at the warm start (no direction lowers eps_t: it is the optimum)"
+        if "ipopt_eps" in best:
+            msg += (f"; its point (eps_t {best['ipopt_eps']:.6g}) was above the warm start's, "
+                    f"which is the result")
     elif not best["feasible"]:
         msg = (
             f"Ipopt status {best['status']}: no feasible point found (largest constraint "
@@ -953,20 +964,26 @@ def fit_nlp(
     )
 
 
-def _projected(data, table, W, ws, max_iter):
-    """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`) at its
-    roots, then one ALS cycle (which never raises eps_t); the ALS result where the
-    projection does not improve on it."""
-    sysR = build_term_system(data, table, W, ws.R)
+def _projected(data, table, W, ws, max_iter, free=None):
+    """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`), over
+    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots; then one ALS
+    cycle (which never raises eps_t); the ALS result where the projection does not
+    improve on it."""
+    R = ws.R
     try:
-        D, E, eps, _ = refine_lags(sysR, ws.E, max_iter=max_iter)
+        if free is None:
+            D, E, eps, _ = refine_lags(build_term_system(data, table, W, R), ws.E,
+                                       max_iter=max_iter)
+        else:
+            D, E, R, eps, _ = refine_lags_and_roots(
+                data, table, W, ws.R, ws.E, bounds=free[:2], gap=free[2], max_iter=max_iter)
     except ValueError:
         return ws
     if not eps < ws.eps_total:
         return ws
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return fit_als(data, roots=ws.R, constraints=table, weighting=W,
+        return fit_als(data, roots=R, constraints=table, weighting=W,
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0)
 
 
