@@ -145,3 +145,20 @@ def test_free_root_projection_on_the_fighter_ends_on_the_gap_chain_at_the_joint_
                                             gap=0.5, max_iter=400)
     assert ws.eps_total > 0.05 and eps == pytest.approx(0.038328, abs=2e-6)
     np.testing.assert_allclose(R, -5.0 / 1.5 ** np.arange(11, -1, -1), rtol=1e-9)
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"bounds": (-0.1, -4.0)}, r"bounds must satisfy lo < hi < 0, got \(-0.1, -4\)"),
+    ({"R": [-0.2, -0.25, -1.5]}, "are not inside the bounds"),
+    ({"R": [-0.2, -0.7, -5.0]}, "are not inside the bounds"),
+    ({"E": np.ones((2, 6))}, r"E has shape \(2, 6\), expected \(3, 6\)"),
+    ({"gap": -0.1}, "gap must be >= 0"),
+])
+def test_free_root_projection_names_bad_inputs(kw, message):
+    M = exact_model()
+    d = table_of(M)
+    table, W, _ = prepare(d, None, "none")
+    args = {"R": M["R"], "E": M["E"], "bounds": (-4.0, -0.01), "gap": 0.5} | kw
+    with pytest.raises(ValueError, match=message):
+        refine_lags_and_roots(d, table, W, args["R"], args["E"], bounds=args["bounds"],
+                              gap=args["gap"])

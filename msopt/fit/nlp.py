@@ -904,7 +904,8 @@ def fit_nlp(
         records.append(rec)
         if callback is not None:
             callback(s_idx, len(start_roots), rec)
-        log.info("start %d: ALS eps %.6g -> NLP eps %.6g (%s)", s_idx, ws.eps_total, eps, status)
+        log.info("start %d: warm start eps %.6g -> NLP eps %.6g (%s)", s_idx, ws.eps_total, eps,
+                 status)
         cand = {"x": x, "eps": eps, "ok": converged, "feasible": feasible, "status": status,
                 "stats": stats, "ws": ws, "ws_feasible": ws_feasible, "extra_v": extra_v,
                 "viol": viol, "start": s_idx}

@@ -159,7 +159,8 @@ class StartRecord(Record):
         Index of the start (0: the given or default roots; then the seeded random ones).
     initial_roots : tuple of float
     warm_start_eps : float
-        eps_t of the start's ALS warm start.
+        eps_t of the start's warm start as handed to Ipopt (ALS, refined by variable
+        projection unless ``NLPSettings.varpro_max_iter = 0``).
     eps_total : float
         eps_t where Ipopt stopped (Eq. 30).
     roots : tuple of float
@@ -167,6 +168,8 @@ class StartRecord(Record):
     status : str
         Ipopt's return status.
     success : bool
+        Ipopt converged (``Search_Direction_Becomes_Too_Small`` at the warm start counts:
+        no direction lowers eps_t there).
     iterations : int
         Ipopt iterations.
     constraint_violation : float

@@ -282,11 +282,25 @@ def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rt
         As for :func:`refine_lags`, with the roots R sorted nearest zero first (and D,
         E in that order).
     """
-    R = np.asarray(R, dtype=float)
+    R = np.asarray(R, dtype=float).ravel()
+    E = np.array(E, dtype=float)
+    lo, hi = (float(x) for x in bounds)
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi < 0):
+        raise ValueError(f"refine_lags_and_roots: bounds must satisfy lo < hi < 0, got "
+                         f"({lo:g}, {hi:g})")
+    if not (np.isfinite(gap) and gap >= 0):
+        raise ValueError(f"refine_lags_and_roots: gap must be >= 0, got {gap!r}")
+    if E.shape != (R.size, data.n_cols):
+        raise ValueError(f"refine_lags_and_roots: E has shape {E.shape}, expected "
+                         f"({R.size}, {data.n_cols}) for {R.size} roots")
     order = np.argsort(-R, kind="stable")
-    R, E = R[order], np.array(E, dtype=float)[order]
-    lo, hi = bounds
-    rs = _RootSet(R.size, float(lo), float(hi), float(gap))
+    R, E = R[order], E[order]
+    slack = 1e-9 * np.abs(R)
+    if (not np.all(np.isfinite(R)) or (R < lo - slack).any() or (R > hi + slack).any()
+            or (R[1:] > (1 + gap) * R[:-1] + slack[1:]).any()):
+        raise ValueError(f"refine_lags_and_roots: roots {R.tolist()} are not inside the "
+                         f"bounds [{lo:g}, {hi:g}] with relative gap {gap:g}")
+    rs = _RootSet(R.size, lo, hi, float(gap))
 
     def evaluate(u, E):
         roots = rs.roots(u)
