@@ -370,9 +370,9 @@ def test_root_activity_and_starts_inside_the_table():
 def test_numbers_do_not_depend_on_the_blas_thread_count():
     """Ipopt's MUMPS runs on the OpenBLAS bundled with CasADi, which starts one thread
     per core; fits run it with one thread, so a machine with another number of cores
-    gives the same numbers. Measured without this: the transport fit below ended at
-    different eps_t with 1 and 2 threads (0x1.1295d3b6faac2p+1 against
-    0x1.1295d3a03d3a9p+1)."""
+    gives the same numbers. Measured without this: the transport fit below, then from
+    the ALS warm start and capped at 60 iterations, ended at different eps_t with 1 and 2
+    threads (0x1.1295d3b6faac2p+1 against 0x1.1295d3a03d3a9p+1)."""
     from msopt.fit._common import _casadi_blas
 
     if _casadi_blas() is None:
@@ -381,7 +381,7 @@ def test_numbers_do_not_depend_on_the_blas_thread_count():
             "from msopt.fit import NLPSettings\n"
             "p = problems.load('transport')\n"
             "r = msopt.fit_nlp(p.aero, lags=12, constraints=p.constraints, free_roots=True,\n"
-            "                  settings=NLPSettings(max_iter=60))\n"
+            "                  settings=NLPSettings(max_iter=30))\n"
             "print(r.solver_status, r.nit, r.eps_total.hex(), r.D.tobytes().hex())\n")
     root = Path(__file__).resolve().parents[1]
     out = []
@@ -391,7 +391,7 @@ def test_numbers_do_not_depend_on_the_blas_thread_count():
                            cwd=root, timeout=300, env=env)
         assert r.returncode == 0, r.stderr
         out.append(r.stdout)
-    assert out[0].split()[:2] == ["Maximum_Iterations_Exceeded", "60"]
+    assert out[0].split()[:2] == ["Maximum_Iterations_Exceeded", "30"]
     assert out[0] == out[1]
 
 

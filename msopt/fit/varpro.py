@@ -11,11 +11,12 @@ Eq. 30 is a function of E alone,
     \\phi(E) = \\sum_i \\min_{D_i} \\sum_j
         \\| b_{ij} - \\Psi_{ij} \\mathrm{diag}(E_j) D_i \\|^2 ,
 
-minimized here by Levenberg-Marquardt steps on Kaufman's Jacobian (Golub and Pereyra
-1973; Kaufman 1975). Alternating least squares crawls along the narrow valley the
+minimized here by Levenberg-Marquardt steps on the full Jacobian of Golub and Pereyra
+(1973; Kaufman's 1975 approximation of it plus the part in the span of the basis, see
+:func:`_normal_equations`). Alternating least squares crawls along the narrow valley the
 nearly collinear lag functions make (thousands of cycles on the bundled DLM tables at
 m = 12); the projected problem does not: on the fighter at m = 12 with fixed roots it
-reaches the fixed-root optimum in 70 steps (0.5 s) where 300 ALS cycles stop 37 % above
+reaches the fixed-root optimum in 93 steps (0.23 s) where 300 ALS cycles stop 37 % above
 it, and Ipopt started there confirms it in 2 iterations.
 
 With free roots (:func:`refine_lags_and_roots`) the roots join E as unknowns, in
@@ -28,6 +29,8 @@ start (``NLPSettings(varpro_max_iter=200)`` by default) and hands the result to 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
@@ -36,8 +39,22 @@ from ._terms import TermSystem, build_term_system
 __all__ = ["refine_lags", "refine_lags_and_roots"]
 
 
+class _State(NamedTuple):
+    """A point of the projected problem: the reduced basis Psi and its root derivative
+    T (None for fixed roots), the least-squares D, the QR factors of each row's matrix
+    ``Psi diag(E_j)``, the residuals r and the squared error f."""
+
+    Psi: np.ndarray
+    T: np.ndarray | None
+    D: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    r: np.ndarray
+    f: float
+
+
 def _solve_D(b, Psi, E):
-    """Row-wise least squares for D given E: D, the orthonormal bases, residuals, f."""
+    """Row-wise least squares for D given E: D, the QR factors, residuals, f."""
     n_r, n_c, L, m = Psi.shape
     M = (Psi * E.T[None, :, None, :]).reshape(n_r, n_c * L, m)
     Q, Rr = np.linalg.qr(M)
@@ -48,18 +65,25 @@ def _solve_D(b, Psi, E):
     c = np.einsum("ilm,il->im", Q, bb)
     D = np.linalg.solve(Rr, c[..., None])[..., 0]
     r = bb - np.einsum("ilm,im->il", Q, c)
-    return D, Q, r.reshape(n_r, n_c, L), float(np.sum(r**2))
+    return D, Q, Rr, r.reshape(n_r, n_c, L), float(np.sum(r**2))
 
 
-def _normal_equations(Psi, T, D, E, Q, r):
-    """Kaufman's ``J^T J`` and ``J^T r`` of the projected residual.
+def _normal_equations(s: _State, E):
+    """``J^T J`` and ``J^T r`` of the projected residual, J the full Jacobian of Golub and
+    Pereyra.
 
-    Unknowns: E (p-major, ``(p, j)``), then, when ``T`` (the derivative of Psi with
+    Unknowns: E (p-major, ``(p, j)``), then, when ``s.T`` (the derivative of Psi with
     respect to each root's own parameter, shape of Psi) is given, one per root. With
-    ``U`` the Jacobian of the residual before projection, ``J = -(I - Q Q^T) U`` row by
-    row, so ``J^T J = U^T U - (Q^T U)^T (Q^T U)`` and ``J^T r = -U^T r`` (r is
-    orthogonal to Q).
+    ``U`` the Jacobian of the residual before projection and ``M = Q R`` a row's matrix,
+    ``J = -(I - Q Q^T) U - Q R^-T (dM^T r)`` row by row. The two parts are orthogonal,
+    so ``J^T J = U^T U - (Q^T U)^T (Q^T U) + S^T (R^T R)^-1 S`` with ``S`` the
+    ``dM^T r`` (one non-zero per unknown), and ``J^T r = -U^T r`` (r is orthogonal to
+    Q). Kaufman's approximation drops the last term; on the fighter at m = 12 and a
+    minimum gap of 0.35 that left the steps' gain ratio at 0.3-0.8 and the iteration
+    at eps_t 0.020885 after 894 steps, where the full Jacobian reaches 0.020516 in
+    371.
     """
+    Psi, T, D, Q, r = s.Psi, s.T, s.D, s.Q, s.r
     n_r, n_c, L, m = Psi.shape
     PsiT = Psi.swapaxes(2, 3)  # (n_r, n_c, m, L)
     Q4 = Q.reshape(n_r, n_c, L, m)
@@ -73,6 +97,11 @@ def _normal_equations(Psi, T, D, E, Q, r):
     EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PsiT @ Psi)
     rT = (PsiT @ r[..., None])[..., 0]  # (n_r, n_c, m)
     g = -np.einsum("ip,ijp->pj", D, rT).ravel()
+    Rinv = np.linalg.inv(s.R)
+    Gi = Rinv @ Rinv.swapaxes(1, 2)  # (M^T M)^-1 per row
+    Y = Gi[:, :, :, None] * rT.transpose(0, 2, 1)[:, None, :, :]  # (n_r, p, q, l)
+    for p in range(m):  # S^T (M^T M)^-1 S, E-E part: rT_p^T Gi_pq rT_q
+        EE[p] += (rT[:, :, p].T @ Y[:, p].reshape(n_r, m * n_c)).reshape(n_c, m, n_c)
     if T is not None:
         TT = T.swapaxes(2, 3)
         Ku = np.einsum("ijpq,pj,ip->iqp", TT @ Q4, E, D).reshape(n_r * m, m)
@@ -80,8 +109,14 @@ def _normal_equations(Psi, T, D, E, Q, r):
         UtU[:n_e, n_e:] = np.einsum("ip,iq,qj,ijpq->pjq", D, D, E, PsiT @ T).reshape(n_e, m)
         UtU[n_e:, :n_e] = UtU[:n_e, n_e:].T
         UtU[n_e:, n_e:] = np.einsum("ip,iq,pj,qj,ijpq->pq", D, D, E, E, TT @ T)
-        gu = -np.einsum("ip,pj,ijp->p", D, E, (TT @ r[..., None])[..., 0])
+        Tr = (TT @ r[..., None])[..., 0]
+        gu = -np.einsum("ip,pj,ijp->p", D, E, Tr)
         g = np.concatenate([g, gu])
+        su = np.einsum("pj,ijp->ip", E, Tr)  # S for the roots: one entry per row and root
+        X = np.einsum("ijp,iq,ipq->pjq", rT, su, Gi).reshape(n_e, m)
+        UtU[:n_e, n_e:] += X
+        UtU[n_e:, :n_e] += X.T
+        UtU[n_e:, n_e:] += np.einsum("ip,iq,ipq->pq", su, su, Gi)
     return UtU - K.T @ K, g
 
 
@@ -173,8 +208,8 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
         raise ValueError("variable projection: the starting E makes a row of D undetermined")
     steps, lam, nu, active = 0, 1e-3, 2.0, []
     for _ in range(int(max_iter)):
-        Psi, T, D, Q, r, f = cur
-        JtJ, g = _normal_equations(Psi, T, D, E, Q, r)
+        f = cur.f
+        JtJ, g = _normal_equations(cur, E)
         dg = np.maximum(np.diag(JtJ), 1e-14 * max(float(np.diag(JtJ).max()), 1e-300))
         tight = rs.tight(u) if rs is not None else []
         while True:
@@ -191,9 +226,9 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
                 E_new = E + x[: E.size].reshape(m, -1)
                 u_new = u if rs is None else rs.project(u + x[E.size:])
                 new = evaluate(u_new, E_new)
-            if new is not None and new[5] < f:
+            if new is not None and new.f < f:
                 pred = -(2.0 * g @ x + x @ JtJ @ x)  # model reduction of ||r||^2
-                rho = (f - new[5]) / pred if pred > 0 else 0.0
+                rho = (f - new.f) / pred if pred > 0 else 0.0
                 lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 lam, nu = max(lam, 1e-12), 2.0
                 break
@@ -201,12 +236,12 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
             nu *= 2.0
             if lam > 1e12:
                 return cur, E, u, steps
-        gain = (f - new[5]) / f
-        cur, u = new, u_new
-        # rows of E to unit norm, D rescaled: the same products, Q and residuals
+        gain = (f - new.f) / f
+        u = u_new
+        # rows of E to unit norm, D and R rescaled: the same products, Q and residuals
         norm = np.linalg.norm(E_new, axis=1)
         E = E_new / norm[:, None]
-        cur = cur[:2] + (cur[2] * norm,) + cur[3:]
+        cur = new._replace(D=new.D * norm, R=new.R / norm[None, None, :])
         steps += 1
         if gain < rtol:
             break
@@ -243,11 +278,11 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
 
     def evaluate(u, E):
         out = _solve_D(b, Psi, E)
-        return None if out is None else (Psi, None, *out)
+        return None if out is None else _State(Psi, None, *out)
 
     cur, E, _, steps = _levenberg_marquardt(evaluate, np.array(E, dtype=float), None, None,
                                             max_iter, rtol)
-    return cur[2], E, float(np.sqrt(cur[5])), steps
+    return cur.D, E, float(np.sqrt(cur.f)), steps
 
 
 def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rtol=1e-10):
@@ -306,7 +341,7 @@ def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rt
         roots = rs.roots(u)
         sysR = build_term_system(data, table, W, roots, derivative=True)
         out = _solve_D(sysR.b, sysR.Psi, E)
-        return None if out is None else (sysR.Psi, sysR.dPsi * roots, *out)
+        return None if out is None else _State(sysR.Psi, sysR.dPsi * roots, *out)
 
     cur, E, u, steps = _levenberg_marquardt(evaluate, E, np.log(-R), rs, max_iter, rtol)
-    return cur[2], E, rs.roots(u), float(np.sqrt(cur[5])), steps
+    return cur.D, E, rs.roots(u), float(np.sqrt(cur.f)), steps
