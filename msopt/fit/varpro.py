@@ -100,8 +100,9 @@ def _normal_equations(s: _State, E):
     Rinv = np.linalg.inv(s.R)
     Gi = Rinv @ Rinv.swapaxes(1, 2)  # (M^T M)^-1 per row
     Y = Gi[:, :, :, None] * rT.transpose(0, 2, 1)[:, None, :, :]  # (n_r, p, q, l)
+    rTp = np.ascontiguousarray(rT.transpose(2, 1, 0))  # (p, j, i): BLAS wants contiguous
     for p in range(m):  # S^T (M^T M)^-1 S, E-E part: rT_p^T Gi_pq rT_q
-        EE[p] += (rT[:, :, p].T @ Y[:, p].reshape(n_r, m * n_c)).reshape(n_c, m, n_c)
+        EE[p] += (rTp[p] @ Y[:, p].reshape(n_r, m * n_c)).reshape(n_c, m, n_c)
     if T is not None:
         TT = T.swapaxes(2, 3)
         Ku = np.einsum("ijpq,pj,ip->iqp", TT @ Q4, E, D).reshape(n_r * m, m)
