@@ -81,7 +81,7 @@ def _normal_equations(s: _State, E):
     Q). Kaufman's approximation drops the last term; on the fighter at m = 12 and a
     minimum gap of 0.35 that left the steps' gain ratio at 0.3-0.8 and the iteration
     at eps_t 0.020885 after 894 steps, where the full Jacobian reaches 0.020516 in
-    371.
+    363.
     """
     Psi, T, D, Q, r = s.Psi, s.T, s.D, s.Q, s.r
     n_r, n_c, L, m = Psi.shape
