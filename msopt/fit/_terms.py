@@ -125,8 +125,12 @@ def build_term_system(
     m = roots.size
     L = 2 * n_k
     Z = coefficient_basis(data.k)
+    # with the derivative the reduction runs once on the lag basis and its root
+    # derivative side by side (2 m columns), split at the end
     Phi = lag_basis(data.k, roots)
-    dPhi = lag_basis_derivative(data.k, roots) if derivative else None
+    if derivative:
+        Phi = np.hstack([Phi, lag_basis_derivative(data.k, roots)])
+    n_v = Phi.shape[1]
     y = np.concatenate([data.Q.real, data.Q.imag], axis=0).transpose(1, 2, 0)  # (n_r,n_c,L)
     w = np.concatenate([W, W], axis=0).transpose(1, 2, 0)
     b = np.empty((n_r, n_c, L))
@@ -134,14 +138,16 @@ def build_term_system(
     alpha = np.empty((n_r, n_c, 3))
     Gamma = np.empty((n_r, n_c, 3, m))
     dPsi = np.empty((n_r, n_c, L, m)) if derivative else None
+    slope_row = -1.0 / roots  # the slope constraint's lag row, and its root derivative
+    if derivative:
+        slope_row = np.r_[slope_row, 1.0 / roots**2]
     sig = table.signature()
     for code in np.unique(sig):
         sel = sig == code
         i0, j0 = np.argwhere(sel)[0]
         rows = table.rows(i0, j0)
         H = np.zeros((len(rows), 3))
-        Hv = np.zeros((len(rows), m))
-        dHv = np.zeros((len(rows), m))
+        Hv = np.zeros((len(rows), n_v))
         data_rows = []
         for r, (kind, idx) in enumerate(rows):
             if kind == "a2":
@@ -152,15 +158,12 @@ def build_term_system(
                 data_rows.append(table.a0_target)
             elif kind == "slope":  # A1 - sum_p v_p / r_p = slope_target
                 H[r, 1] = 1.0
-                Hv[r] = -1.0 / roots
-                dHv[r] = 1.0 / roots**2
+                Hv[r] = slope_row
                 data_rows.append(table.slope_target)
             else:
                 row = idx if kind == "re" else n_k + idx
                 H[r] = Z[row]
                 Hv[r] = Phi[row]
-                if derivative:
-                    dHv[r] = dPhi[row]
                 data_rows.append(row)
         ys = y[sel]  # (T, L)
         ws = w[sel]
@@ -178,10 +181,9 @@ def build_term_system(
             Hp = np.zeros((3, 0))
             N = np.eye(3)
         y1 = ws * (ys - c @ (Z @ Hp).T)  # (T, L)
-        Phi1 = ws[:, :, None] * (Phi - Z @ Hp @ Hv)[None]  # (T, L, m)
-        dPhi1 = ws[:, :, None] * (dPhi - Z @ Hp @ dHv)[None] if derivative else None
+        Phi1 = ws[:, :, None] * (Phi - Z @ Hp @ Hv)[None]  # (T, L, n_v)
         a_part = c @ Hp.T  # (T, 3)
-        G_part = np.broadcast_to(-(Hp @ Hv), (T, 3, m))
+        G_part = np.broadcast_to(-(Hp @ Hv), (T, 3, n_v))
         p = N.shape[1]
         if p:
             Z2 = ws[:, :, None] * (Z @ N)[None]  # (T, L, p)
@@ -190,15 +192,12 @@ def build_term_system(
             z_P = np.einsum("tpl,tlm->tpm", Z2p, Phi1)
             y1 = y1 - np.einsum("tlp,tp->tl", Z2, z_y)
             Phi1 = Phi1 - np.einsum("tlp,tpm->tlm", Z2, z_P)
-            if derivative:
-                dPhi1 = dPhi1 - np.einsum("tlp,tpm->tlm", Z2,
-                                          np.einsum("tpl,tlm->tpm", Z2p, dPhi1))
             a_part = a_part + z_y @ N.T
             G_part = G_part - np.einsum("ap,tpm->tam", N, z_P)
         b[sel] = y1
-        Psi[sel] = Phi1
+        Psi[sel] = Phi1[..., :m]
         alpha[sel] = a_part
-        Gamma[sel] = G_part
+        Gamma[sel] = G_part[..., :m]
         if derivative:
-            dPsi[sel] = dPhi1
+            dPsi[sel] = Phi1[..., m:]
     return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots, dPsi=dPsi)

@@ -42,7 +42,8 @@ __all__ = ["refine_lags", "refine_lags_and_roots"]
 class _State(NamedTuple):
     """A point of the projected problem: the reduced basis Psi and its root derivative
     T (None for fixed roots), the least-squares D, the QR factors of each row's matrix
-    ``Psi diag(E_j)``, the residuals r and the squared error f."""
+    ``Psi diag(E_j)``, the residuals r and the squared error f; ``PtP``, the products
+    ``Psi^T Psi`` per term, when known (fixed roots: the same at every step)."""
 
     Psi: np.ndarray
     T: np.ndarray | None
@@ -51,6 +52,7 @@ class _State(NamedTuple):
     R: np.ndarray
     r: np.ndarray
     f: float
+    PtP: np.ndarray | None = None
 
 
 def _solve_D(b, Psi, E):
@@ -94,7 +96,8 @@ def _normal_equations(s: _State, E):
     UtU = np.zeros((n_e + n_u, n_e + n_u))
     jj = np.arange(n_c)
     EE = UtU[:n_e, :n_e].reshape(m, n_c, m, n_c)
-    EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PsiT @ Psi)
+    PtP = s.PtP if s.PtP is not None else PsiT @ Psi
+    EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
     rT = (PsiT @ r[..., None])[..., 0]  # (n_r, n_c, m)
     g = -np.einsum("ip,ijp->pj", D, rT).ravel()
     Rinv = np.linalg.inv(s.R)
@@ -276,10 +279,11 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
         Accepted steps.
     """
     b, Psi = system.b, system.Psi
+    PtP = Psi.swapaxes(2, 3) @ Psi  # the same at every step
 
     def evaluate(u, E):
         out = _solve_D(b, Psi, E)
-        return None if out is None else _State(Psi, None, *out)
+        return None if out is None else _State(Psi, None, *out, PtP=PtP)
 
     cur, E, _, steps = _levenberg_marquardt(evaluate, np.array(E, dtype=float), None, None,
                                             max_iter, rtol)
