@@ -268,7 +268,9 @@ def _cmd_fit(args) -> int:
         active = [f"{r:.5g}: {a}" for r, a in zip(res.roots, res.root_activity, strict=True)
                   if a != "free"]
         lo, hi = res.root_bounds
-        print(f"root bounds   [{lo:g}, {hi:g}]; on a bound or the minimum gap: "
+        gap = res.get("min_gap")
+        gap = f", minimum gap {gap:g}" if gap is not None else ""
+        print(f"root bounds   [{lo:g}, {hi:g}]{gap}; on a bound or the minimum gap: "
               + ("; ".join(active) if active else "none"))
     for line in out["constraints"]:
         print(f"constraints   {line}")

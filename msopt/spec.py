@@ -68,8 +68,9 @@ class FitSpec:
     root_bounds : (float, float), optional
         NLP with free roots: ``(lo, hi)``, ``lo < hi < 0``; default
         ``[-2 k_max, -0.01 k_min]``.
-    min_gap : float
-        NLP with free roots: minimum relative separation ``r_{p+1} <= (1 + min_gap) r_p``.
+    min_gap : float, optional
+        NLP with free roots: minimum relative separation ``r_{p+1} <= (1 + min_gap) r_p``
+        (default: 0.35 with the variable projection, else 0.5; ``NLPSettings.min_gap``).
     max_cycles : int
         ALS: cap on D -> E -> D cycles (also the ALS fit an NLP reports and, with fixed
         roots, starts from).
@@ -108,8 +109,9 @@ class FitSpec:
     root_bounds: tuple[float, float] | None = _opt(
         None, "free roots: LO,HI with LO < HI < 0 (default -2 k_max, -0.01 k_min)",
         methods=("nlp",), metavar="LO,HI")
-    min_gap: float = _opt(0.5, "free roots: minimum relative gap of neighbouring roots",
-                          methods=("nlp",))
+    min_gap: float | None = _opt(
+        None, "free roots: minimum relative gap of neighbouring roots (default 0.35 with "
+        "the variable projection, else 0.5)", methods=("nlp",))
     max_cycles: int = _opt(500, "ALS cycle cap (D -> E -> D cycles)",
                            methods=("als", "nlp"), aliases=("als_max_iter",))
     rtol: float = _opt(1e-7, "ALS relative-improvement tolerance", methods=("als",))
@@ -118,7 +120,7 @@ class FitSpec:
     max_iter: int = _opt(3000, "Ipopt iteration cap per start", methods=("nlp",))
     tol: float = _opt(1e-9, "Ipopt convergence tolerance (objective scaled to 1 at the warm "
                       "start)", methods=("nlp",))
-    varpro_max_iter: int = _opt(200, "variable-projection steps after each ALS warm start "
+    varpro_max_iter: int = _opt(1000, "variable-projection steps after each ALS warm start "
                                 "(0: none)", methods=("nlp",))
     preserve_flutter: Literal["none", "all", "first"] = _opt(
         "none", "keep the p-k flutter points of the speed sweep (all, or the first)",
@@ -144,7 +146,7 @@ class FitSpec:
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or int(v) != v or v < least):
                 raise ValueError(f"fit {name} must be an integer >= {least}, got {v!r}")
-        if not self.min_gap >= 0:
+        if self.min_gap is not None and not self.min_gap >= 0:
             raise ValueError(f"fit min_gap must be >= 0, got {self.min_gap!r}")
         if not self.rtol >= 0:  # 0: run every cycle (ALS's own rule)
             raise ValueError(f"fit rtol must be >= 0, got {self.rtol!r}")
@@ -185,7 +187,8 @@ class FitSpec:
         """The :class:`~msopt.fit.NLPSettings` of this spec."""
         from .fit import NLPSettings
 
-        kw = {"max_iter": int(self.max_iter), "min_gap": float(self.min_gap),
+        gap = None if self.min_gap is None else float(self.min_gap)
+        kw = {"max_iter": int(self.max_iter), "min_gap": gap,
               "warm_start_cycles": int(self.warm_start_cycles), "tol": float(self.tol),
               "varpro_max_iter": int(self.varpro_max_iter)}
         kw.update(overrides)

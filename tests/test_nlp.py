@@ -87,8 +87,9 @@ def test_free_roots_ha145b_beat_fixed_by_a_quarter():
     assert np.all(res.roots < 0) and np.all(np.diff(res.roots) < 0)
     lo, hi = -2.0, -1e-5  # default bounds: [-2 k_max, -0.01 k_min]
     assert res.roots.min() >= lo - 1e-8 and res.roots.max() <= hi
-    # min_gap 0.5, to the relative bound relaxation of Ipopt (1e-8)
-    assert np.all(res.roots[1:] <= 1.5 * res.roots[:-1] + 1e-7)
+    # the default gap with the projection, 0.35, held to round-off
+    assert res.min_gap == 0.35
+    assert np.all(res.roots[1:] <= 1.35 * res.roots[:-1] * (1 - 1e-12))
 
 
 def test_typical_section_two_free_roots_and_theodorsen_beats_jones():
@@ -125,14 +126,16 @@ def test_multistart_is_deterministic_and_reports_every_start():
 
 def test_capped_physical_weighted_run_is_reproducible():
     """A physically weighted free-root fit stopped at its iteration cap gives the same
-    numbers, to the last bit, in a fresh process (no time limit decides where it stops)."""
+    numbers, to the last bit, in a fresh process (no time limit decides where it stops).
+    From the ALS warm start: from the projected one Ipopt converges in 4 iterations."""
     code = ("import warnings; warnings.simplefilter('ignore'); import msopt, problems\n"
             "from msopt.fit import NLPSettings\n"
             "from msopt.weights import PhysicalWeighting\n"
             "h = problems.load('ha145b')\n"
             "pw = PhysicalWeighting(h.structure, rho=h.rho, V=9000.0)\n"
             "r = msopt.fit_nlp(h.aero, lags=4, constraints=h.constraints, weighting=pw,\n"
-            "                  free_roots=True, settings=NLPSettings(max_iter=20))\n"
+            "                  free_roots=True,\n"
+            "                  settings=NLPSettings(max_iter=20, varpro_max_iter=0))\n"
             "print(r.solver_status, r.nit, r.eps_total.hex(), r.D.tobytes().hex())\n")
     root = Path(__file__).resolve().parents[1]
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -345,8 +348,16 @@ def test_structured_gauss_newton_equals_automatic_differentiation(free, curvatur
     if free:
         x[b.slices["R"]] = roots
     Ha = np.array(ca.DM(b._gauss_newton(2.0)(x, np.zeros(0), 0.4, lam)).full())
-    Hs = np.array(ca.DM(H(x, np.zeros(0), 0.4, lam)).full())
+    Hx = np.array(ca.DM(H(x, np.zeros(0), 0.4, lam)).full())
+    assert np.abs(Hx - Ha).max() <= 1e-12 * np.abs(Ha).max()
+    # in the scaled variables y = x / sigma both are diag(sigma) H diag(sigma)
+    sig = np.exp2(rng.integers(-4, 5, size=b.n_x).astype(float))
+    Hy = StructuredHessian(b, 2.0, gauss_newton=True, constraint_curvature=curvature,
+                           scaled=True)
+    Ha = np.array(ca.DM(b._gauss_newton(2.0, scaled=True)(x / sig, sig, 0.4, lam)).full())
+    Hs = np.array(ca.DM(Hy(x / sig, sig, 0.4, lam)).full())
     assert np.abs(Hs - Ha).max() <= 1e-12 * np.abs(Ha).max()
+    np.testing.assert_allclose(Hs, sig[:, None] * Hx * sig[None, :], rtol=1e-13, atol=0)
 
 
 def test_root_activity_and_starts_inside_the_table():
@@ -361,10 +372,11 @@ def test_root_activity_and_starts_inside_the_table():
     p = problems.load("ha145b")
     res = fit_nlp(p.aero, lags=6, constraints=p.constraints, free_roots=True, starts=4, seed=3)
     assert len(res.root_activity) == 6 and res.root_bounds == (-2.0, -1e-5)
+    assert res.min_gap == 0.35  # the default with the projection
     for rec in res.starts[1:]:
         r = -np.asarray(rec["initial_roots"])
         assert r.min() >= 0.001 * (1 - 1e-12) and r.max() <= 1.0 * (1 + 1e-12)
-        assert np.all(r[1:] >= 1.5 * r[:-1] * (1 - 1e-12))
+        assert np.all(r[1:] >= 1.35 * r[:-1] * (1 - 1e-12))
 
 
 def test_numbers_do_not_depend_on_the_blas_thread_count():
@@ -381,7 +393,7 @@ def test_numbers_do_not_depend_on_the_blas_thread_count():
             "from msopt.fit import NLPSettings\n"
             "p = problems.load('transport')\n"
             "r = msopt.fit_nlp(p.aero, lags=12, constraints=p.constraints, free_roots=True,\n"
-            "                  settings=NLPSettings(max_iter=30))\n"
+            "                  settings=NLPSettings(max_iter=30, varpro_max_iter=0))\n"
             "print(r.solver_status, r.nit, r.eps_total.hex(), r.D.tobytes().hex())\n")
     root = Path(__file__).resolve().parents[1]
     out = []
@@ -430,3 +442,66 @@ def test_capped_runs_keep_their_progress_and_repeat_exactly():
     assert not a.success and a.solver_status == "Maximum_Iterations_Exceeded"
     assert a.eps_total < a.warm_start_eps and a.max_constraint_violation < 1e-9
     assert a.eps_total == b.eps_total and np.array_equal(a.roots, b.roots)
+
+
+def test_variable_scale_makes_the_gauss_newton_diagonal_one():
+    """sigma of the scaled variables: sigma_i^2 (2 J^T J / scale)_ii lies in [1/2, 2]
+    (sigma is a power of two), with J the residual Jacobian of Eq. 30 from CasADi's AD,
+    at a point with free roots (HA145B and the fighter's rigid-body columns)."""
+    import casadi as ca
+
+    from msopt.fit import nlp as nlp_mod
+    from msopt.fit._common import prepare
+
+    for name in ("ha145b", "fighter"):
+        p = problems.load(name)
+        table, W, _ = prepare(p.aero, p.constraints, "normalized")
+        b = nlp_mod._Builder(p.aero, table, W, 4, None, (), NLPSettings(),
+                             (-2.0 * p.aero.k[-1], -1e-3))
+        rng = np.random.default_rng(2)
+        x = rng.normal(size=b.n_x)
+        x[b.slices["R"]] = -np.geomspace(0.05, 1.0, 4) * p.aero.k[-1]
+        J = np.array(ca.Function("J", [b.x], [ca.jacobian(b.residual, b.x)])(x).full())
+        h = 2.0 * np.sum(J**2, axis=0) / 3.0
+        sigma = b.variable_scale(x, 3.0)
+        on = h > 0
+        assert np.all(np.log2(sigma) == np.round(np.log2(sigma)))
+        assert np.all(sigma[~on] == 1.0)
+        t = sigma[on] ** 2 * h[on]
+        assert t.min() >= 0.5 * (1 - 1e-12) and t.max() <= 2.0 * (1 + 1e-12)
+
+
+def test_ipopt_confirms_a_projected_optimum_with_close_roots():
+    """Fighter m = 12, free roots with gap 0.35: every root ends on the gap chain from
+    -2 k_max, where the partial-fraction terms cancel (sum |D_ip E_pj| about 1400 times
+    max |Q|). Started at the projection's optimum, Ipopt in the Jacobi-scaled variables
+    and without pushing the start off its active constraints ends Solve_Succeeded in a
+    few iterations at the same eps_t; in the unscaled variables the round-off of the
+    root slopes kept its dual infeasibility at 2e-8 to 7e-8, above the 1e-9 tolerance
+    (Solved_To_Acceptable_Level after 128 iterations)."""
+    p = problems.load("fighter")
+    res = fit_nlp(p.aero, lags=12, constraints=p.constraints, free_roots=True,
+                  settings=NLPSettings(min_gap=0.35, varpro_max_iter=1000))
+    assert res.success and res.solver_status == "Solve_Succeeded" and res.nit <= 10
+    assert res.eps_total == pytest.approx(0.020516, abs=2e-6)
+    assert res.eps_total <= res.warm_start_eps * (1 + 1e-9)
+    assert all(a != "free" for a in res.root_activity)
+    np.testing.assert_allclose(res.R, -5.0 / 1.35 ** np.arange(11, -1, -1), rtol=1e-8)
+
+
+def test_default_gap_is_closer_where_the_projection_runs():
+    """min_gap None: 0.35 with the variable projection, 0.5 for Ipopt from ALS alone
+    (varpro_max_iter = 0, or extra constraints, which the projection does not know); a
+    given gap is used as is; the result records the gap and the roots keep it."""
+    from msopt.fit import A2Bound
+
+    p = problems.load("ha145b")
+    kw = dict(lags=4, constraints=p.constraints, free_roots=True)
+    cases = [(NLPSettings(), (), 0.35), (NLPSettings(varpro_max_iter=0), (), 0.5),
+             (NLPSettings(), (A2Bound(10.0, rows=[0]),), 0.5),
+             (NLPSettings(min_gap=0.8), (), 0.8)]
+    for settings, extra, gap in cases:
+        res = fit_nlp(p.aero, settings=settings, extra=extra, **kw)
+        assert res.min_gap == gap
+        assert np.all(res.roots[1:] <= (1 + gap) * res.roots[:-1] * (1 - 1e-12))
+    assert fit_nlp(p.aero, lags=4, constraints=p.constraints).get("min_gap") is None

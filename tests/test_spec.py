@@ -108,7 +108,7 @@ def test_tol_reaches_ipopt():
 def test_max_iter_of_a_problem_file_reaches_ipopt():
     p = problems.load("typical_section")
     spec = parse_spec('[data]\nsource = "typical_section"\n[fit]\nn_roots = 3\n'
-                      'max_iter = 4\n').fit
+                      'max_iter = 4\nvarpro_max_iter = 0\n').fit  # from ALS: capped
     with pytest.warns(RuntimeWarning, match="Maximum_Iterations_Exceeded"):
         res = run_fit(p, spec)
     assert res.solver_status == "Maximum_Iterations_Exceeded" and res.nit == 4

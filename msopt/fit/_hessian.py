@@ -32,11 +32,15 @@ __all__ = ["StructuredHessian"]
 
 
 class StructuredHessian(ca.Callback):
-    """``hess_lag`` for Ipopt: (x, p, lam_f, lam_g) -> triu of the Lagrangian Hessian."""
+    """``hess_lag`` for Ipopt: (x, p, lam_f, lam_g) -> triu of the Lagrangian Hessian;
+    with ``scaled``, (y, sigma, lam_f, lam_g) -> the Hessian in the scaled variables
+    ``y = x / sigma``, ``diag(sigma) H(x) diag(sigma)`` (``_Builder.variable_scale``)."""
 
     def __init__(self, builder, scale: float, *, gauss_newton: bool = False,
-                 constraint_curvature: bool = True):
+                 constraint_curvature: bool = True, scaled: bool = False):
         ca.Callback.__init__(self)
+        # scaled: inputs (y, sigma, ...) with x = sigma * y; else (x, empty p, ...)
+        self.scaled = bool(scaled)
         # Gauss-Newton: the objective's part is 2 J^T J (no residual curvature), and the
         # constraints' curvature only with constraint_curvature
         self.gn = bool(gauss_newton)
@@ -170,6 +174,7 @@ class StructuredHessian(ca.Callback):
         colind = np.searchsorted(col, np.arange(self.n_x + 1)).astype(np.int64)
         self.sp = ca.Sparsity(self.n_x, self.n_x, colind.tolist(), row.tolist())
         self.n_nz = uniq.size
+        self._nz_row, self._nz_col = row, col
 
     def _root_parts(self, f, D, E, e, lam, pu, qu):
         """Hessian entries with a root: R-R, D-R, E-R, R-A (in the pattern's order)."""
@@ -215,17 +220,19 @@ class StructuredHessian(ca.Callback):
         return "hess_gamma_x_x"
 
     def get_sparsity_in(self, i):
-        return (ca.Sparsity.dense(self.n_x, 1), ca.Sparsity.dense(0, 1),
+        n_p = self.n_x if self.scaled else 0
+        return (ca.Sparsity.dense(self.n_x, 1), ca.Sparsity.dense(n_p, 1),
                 ca.Sparsity.dense(1, 1), ca.Sparsity.dense(self.n_g, 1))[i]
 
     def get_sparsity_out(self, i):
         return self.sp
 
     def eval(self, arg):
-        x = np.asarray(arg[0]).ravel()
+        y = np.asarray(arg[0]).ravel()
+        sigma = np.asarray(arg[1]).ravel() if self.scaled else None
         lam_f = float(arg[2])
         lam = np.asarray(arg[3]).ravel()
-        return [ca.DM(self.sp, self.values(x, lam_f, lam / self.g_scale))]
+        return [ca.DM(self.sp, self._scaled(y, sigma, lam_f, lam))]
 
     def has_eval_buffer(self):
         return True
@@ -233,12 +240,21 @@ class StructuredHessian(ca.Callback):
     def eval_buffer(self, arg, res):
         """Copy-free evaluation: the nonzeros straight into CasADi's output buffer (a
         new DM per call cost as much as the Hessian itself on large tables)."""
-        x = np.frombuffer(arg[0], dtype=np.float64)
+        y = np.frombuffer(arg[0], dtype=np.float64)
+        sigma = np.frombuffer(arg[1], dtype=np.float64) if self.scaled else None
         lam_f = float(np.frombuffer(arg[2], dtype=np.float64)[0])
         lam = np.frombuffer(arg[3], dtype=np.float64)
         out = np.frombuffer(res[0], dtype=np.float64)
-        out[:] = self.values(x, lam_f, lam / self.g_scale)  # multipliers of the scaled g
+        out[:] = self._scaled(y, sigma, lam_f, lam)
         return 0
+
+    def _scaled(self, y, sigma, lam_f, lam):
+        """Nonzeros of ``diag(sigma) H(sigma * y) diag(sigma)`` (of ``H(y)`` when sigma
+        is None); lam are the multipliers of the scaled g."""
+        if sigma is None:
+            return self.values(y, lam_f, lam / self.g_scale)
+        h = self.values(sigma * y, lam_f, lam / self.g_scale)
+        return h * (sigma[self._nz_row] * sigma[self._nz_col])
 
     def values(self, x, lam_f, lam):
         n_r, n_c, m = self.n_r, self.n_c, self.m

@@ -32,7 +32,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -40,7 +40,7 @@ from .._interrupt import ipopt_interruptible
 from ..aero import AeroData
 from ..constraints import ConstraintTable
 from ._common import check_roots, default_roots, prepare, single_threaded
-from ._terms import build_term_system
+from ._terms import build_term_system, coefficient_basis, lag_basis, lag_basis_derivative
 from .als import _rebalance, fit_als
 from .custom import (
     A2Bound,
@@ -71,7 +71,9 @@ class NLPSettings:
     max_iter : int
         Ipopt iteration cap per start.
     tol : float
-        Ipopt convergence tolerance (on the objective scaled to 1 at the warm start).
+        Ipopt convergence tolerance (on the objective scaled to 1 at the warm start; from
+        a projected optimum in the Jacobi-scaled variables of ``_Builder.variable_scale``,
+        where the dual infeasibility measures the decrease still available).
     print_level : int
         Ipopt output level (0 = silent).
     expand : bool
@@ -96,18 +98,27 @@ class NLPSettings:
         After the ALS warm start, at most this many Levenberg-Marquardt steps of
         variable projection (:mod:`msopt.fit.varpro`: D eliminated, E and, with free
         roots, the roots optimized within their bounds and gap), which leave the
-        narrow valley where ALS and Newton steps on D and E together crawl; Ipopt
-        then starts at or near the optimum. Default 200; 0 turns it off (Ipopt from
-        the ALS warm start). Not applied with ``extra`` constraints, which the
-        projection does not know. It can end in another local optimum than Ipopt from
-        ALS: the fighter at m = 10 (kf = kg = 0.3) reaches eps_t 0.05443 against
-        0.05480 with the same roots, but a state-space flutter speed 1.39 % off the p-k
-        one instead of 0.05 % (README, benchmarks (b)-(e) for the figures).
-    min_gap : float
-        Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``
-        (default 0.5: each root at least 1.5 times the one before). Close roots make
-        D columns large and cancelling; on HA145B the optimum sits on this bound,
-        and gaps below about 0.4 leave Ipopt crawling along the cancelling valley.
+        narrow valley where ALS and Newton steps on D and E together crawl. When the
+        projection stops before this cap its point is an optimum of the same problem,
+        and Ipopt starts there as from one (no push off the active root constraints, a
+        barrier parameter of 1e-9, Jacobi-scaled variables): it confirms it in a few
+        iterations. Default 1000 (the fighter and the transport at m = 12, gap 0.35,
+        need 376 and 292 steps from ALS; the 100 x 100 x 20-k table at fixed roots 82);
+        0 turns it off (Ipopt from the ALS warm start). Not applied with ``extra``
+        constraints, which the projection does not know. It can end in another local
+        optimum than Ipopt from ALS: the fighter at m = 10 (kf = kg = 0.3, gap 0.5)
+        reaches eps_t 0.05443 against 0.05480 with the same roots, but a state-space
+        flutter speed 1.39 % off the p-k one instead of 0.05 % (README, benchmarks
+        (b)-(e) for the figures).
+    min_gap : float, optional
+        Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``.
+        Default: 0.35 when the variable projection runs (``varpro_max_iter > 0`` and no
+        ``extra`` constraints), else 0.5 (each root at least 1.35 or 1.5 times the one
+        before). Close roots make D columns large and cancelling (fighter m = 12 at
+        0.35: sum |D_ip E_pj| about 1400 times max |Q|); Ipopt alone then crawls along
+        the cancelling valley (fighter m = 12 at 0.35 from ALS: 3000 iterations, not
+        converged), which the projection crosses. On the bundled tables the free-root
+        optimum sits on this bound (README: eps_t against the gap).
     blas_threads : int
         Threads of the BLAS inside Ipopt's MUMPS (CasADi's bundled OpenBLAS) during the
         fit (default 1: the numbers do not depend on the number of cores, and a loaded
@@ -126,13 +137,13 @@ class NLPSettings:
     print_level: int = 0
     expand: bool = False
     warm_start_cycles: int = 300
-    min_gap: float = 0.5
+    min_gap: float | None = None
     feasibility_tol: float = 1e-7
     hessian: str = "exact"
     gn_constraint_curvature: bool = True
     ipopt_options: dict = field(default_factory=dict)
     blas_threads: int = 1
-    varpro_max_iter: int = 200
+    varpro_max_iter: int = 1000
 
     def __post_init__(self) -> None:
         for name in ("blas_threads", "varpro_max_iter"):
@@ -152,7 +163,7 @@ class NLPSettings:
             raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
         if not self.tol > 0:
             raise ValueError(f"tol must be > 0, got {self.tol}")
-        if not 0 <= self.min_gap:
+        if self.min_gap is not None and not 0 <= self.min_gap:
             raise ValueError(f"min_gap must be >= 0, got {self.min_gap}")
         if int(self.warm_start_cycles) < 1:
             raise ValueError(f"warm_start_cycles must be >= 1, got {self.warm_start_cycles}")
@@ -186,6 +197,25 @@ def default_root_bounds(data: AeroData, table: ConstraintTable | None = None):
     nz = [kk for i, kk in enumerate(k) if kk > 0 and i != skip]
     kmin = min(nz) if nz else float(k[-1])
     return -2.0 * float(k[-1]), -0.01 * float(kmin)
+
+
+# default minimum relative root gaps (NLPSettings.min_gap): with the variable projection
+# before Ipopt, and for Ipopt from the ALS warm start alone
+DEFAULT_GAP = 0.35
+DEFAULT_GAP_IPOPT = 0.5
+
+
+def _gap(settings, extra) -> float:
+    """``settings.min_gap``, or its default: closer roots where the projection runs."""
+    if settings.min_gap is not None:
+        return float(settings.min_gap)
+    return DEFAULT_GAP if settings.varpro_max_iter and not extra else DEFAULT_GAP_IPOPT
+
+
+# Ipopt started at an optimum: no push of the start into the interior of its bounds and
+# inequality constraints, and a barrier parameter that starts near its final value
+_WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "slack_bound_push": 1e-9,
+                 "slack_bound_frac": 1e-9, "mu_init": 1e-9}
 
 
 def _lin(mask: np.ndarray) -> list[int]:
@@ -300,7 +330,7 @@ class _Builder:
         scales.append(np.ones(m))
         lo, hi = bounds
         if free and m > 1:
-            order = (1 + settings.min_gap) * R[: m - 1] - R[1:]
+            order = (1 + _gap(settings, extras)) * R[: m - 1] - R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
             scales.append(np.ones(m - 1))
         n_before = len(blocks)
@@ -504,9 +534,12 @@ class _Builder:
                     + ("" if same else f" to {table_val[i, j]!r}, not {tv[i, j]!r}")
                 )
 
-    def solver(self, scale: float):
+    def solver(self, scale: float, warm: bool = False):
+        """The Ipopt solver for the objective divided by ``scale``; ``warm``: the start
+        is an optimum already (the projection converged), so Ipopt neither pushes it off
+        its active bounds nor starts with a large barrier parameter."""
         ca = self.ca
-        if self._solver is None or self._scale != scale:
+        if self._solver is None or self._scale != (scale, warm):
             s = self.settings
             opts = {
                 "print_time": False,
@@ -522,44 +555,96 @@ class _Builder:
                 "ipopt.bound_relax_factor": 0.0,
                 "ipopt.constr_viol_tol": float(s.feasibility_tol),  # on the scaled g
             }
+            if warm:
+                # the interior point method starts on the active bounds and gap
+                # constraints it would otherwise push the roots off by 1 % (fighter
+                # m = 12: 23 iterations back to the same optimum instead of 3)
+                opts.update({f"ipopt.{k}": v for k, v in _WARM_OPTIONS.items()})
             if self.n_x > 20000:
                 # MUMPS's automatic ordering picks one whose fill-in makes a factorization
                 # of a 100 x 100 x 20-k table 7x slower than QAMD's; below this size the
                 # automatic choice was the faster one on the bundled tables
                 opts["ipopt.mumps_pivot_order"] = 6
             opts.update({f"ipopt.{k}": v for k, v in s.ipopt_options.items()})
-            nlp = {"x": self.x, "p": self.p, "f": self.obj_raw / scale, "g": self.g_scaled}
+            if warm:
+                # Ipopt solves in y = x / sigma (sigma a parameter, see variable_scale)
+                y = self.sym.sym("y", self.n_x)
+                sigma = self.sym.sym("sigma", self.n_x)
+                fg = ca.Function("fg", [self.x, self.p], [self.obj_raw / scale, self.g_scaled])
+                f_y, g_y = fg(sigma * y, self.sym(0, 1))
+                nlp = {"x": y, "p": sigma, "f": f_y, "g": g_y}
+            else:
+                nlp = {"x": self.x, "p": self.p, "f": self.obj_raw / scale, "g": self.g_scaled}
             if s.hessian in ("exact", "gauss-newton") and self.structured:
                 from ._hessian import StructuredHessian
 
                 self._hess_cb = StructuredHessian(  # kept alive with the solver
                     self, scale, gauss_newton=s.hessian == "gauss-newton",
-                    constraint_curvature=s.gn_constraint_curvature)
+                    constraint_curvature=s.gn_constraint_curvature, scaled=warm)
                 opts["hess_lag"] = self._hess_cb
             elif s.hessian == "gauss-newton":
-                opts["hess_lag"] = self._gauss_newton(scale)
+                opts["hess_lag"] = self._gauss_newton(scale, scaled=warm)
             from .._interrupt import stop_callback
 
-            self._stop_cb = stop_callback(self.n_x, int(self.g.shape[0]))  # Ctrl-C
+            n_p = self.n_x if warm else 0
+            self._stop_cb = stop_callback(self.n_x, int(self.g.shape[0]), n_p)  # Ctrl-C
             opts["iteration_callback"] = self._stop_cb
             self._solver = ca.nlpsol("msopt_fit", "ipopt", nlp, opts)
-            self._scale = scale
+            self._scale = (scale, warm)
         return self._solver
 
-    def _gauss_newton(self, scale):
+    def _gauss_newton(self, scale, scaled: bool = False):
         """Hessian of the Lagrangian with the objective part replaced by its
-        Gauss-Newton form ``2 J^T J`` (exact constraint curvature kept)."""
+        Gauss-Newton form ``2 J^T J`` (exact constraint curvature kept):
+        (x, p, lam_f, lam_g) -> triu; with ``scaled``, (y, sigma, lam_f, lam_g) -> the
+        Hessian in the scaled variables ``y = x / sigma``."""
         ca = self.ca
-        x = self.x
+        if scaled:
+            y = self.sym.sym("y", self.n_x)
+            sigma = self.sym.sym("sigma", self.n_x)
+            g_y = ca.Function("g", [self.x], [self.g_scaled])(sigma * y)
+            res = ca.Function("res", [self.x], [self.residual])(sigma * y)
+        else:
+            y, sigma, g_y, res = self.x, self.p, self.g_scaled, self.residual
         lam_f = self.sym.sym("lam_f")
         lam_g = self.sym.sym("lam_g", self.g.shape[0])
-        p = self.p
-        J = ca.jacobian(self.residual, x)
+        J = ca.jacobian(res, y)
         H = lam_f * (2.0 / scale) * ca.mtimes(J.T, J)
         if self.settings.gn_constraint_curvature:
-            H = H + ca.hessian(ca.dot(lam_g, self.g_scaled), x)[0]
-        return ca.Function("msopt_gn_hess", [x, p, lam_f, lam_g], [ca.triu(H)],
+            H = H + ca.hessian(ca.dot(lam_g, g_y), y)[0]
+        return ca.Function("msopt_gn_hess", [y, sigma, lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+
+    def variable_scale(self, x, scale: float) -> np.ndarray:
+        """Scale ``sigma`` of the variables Ipopt solves in (``x = sigma * y``).
+
+        ``sigma_i = 1 / sqrt(h_i)``, rounded to a power of two (exact scaling), with
+        ``h_i`` the diagonal of the Gauss-Newton Hessian ``2 J^T J`` of the objective
+        divided by ``scale`` at ``x`` (the residual rows of Eq. 30); 1 where a variable
+        does not enter the objective there. In ``y`` that diagonal is one, so Ipopt's
+        dual-infeasibility test measures the decrease of the objective still available
+        along each variable instead of its raw slope: with close roots the slopes along
+        R and D are large and cancelling, and their round-off alone kept Ipopt above its
+        tolerance (``Solved_To_Acceptable_Level`` at the optimum).
+        """
+        D, E, R, *_ = self.unpack(x)
+        W2 = np.concatenate([self.W, self.W], axis=0) ** 2  # (2 n_k, n_r, n_c)
+        k = self.data.k
+        Phi2 = lag_basis(k, R) ** 2  # (2 n_k, m)
+        Z2 = coefficient_basis(k) ** 2  # (2 n_k, 3)
+        c = 2.0 / scale
+        hD = c * np.einsum("lij,lp,pj->ip", W2, Phi2, E**2, optimize=True)
+        hE = c * np.einsum("lij,lp,ip->pj", W2, Phi2, D**2, optimize=True)
+        hA = c * np.einsum("lij,la->aij", W2, Z2, optimize=True)
+        hR = np.zeros(R.size)
+        if self.free:
+            dPhi2 = lag_basis_derivative(k, R) ** 2
+            hR = c * np.einsum("lij,lp,ip,pj->p", W2, dPhi2, D**2, E**2, optimize=True)
+        h = self.pack(hD, hE, hR, hA[0], hA[1], hA[2])
+        sigma = np.ones(self.n_x)
+        ok = np.isfinite(h) & (h > 1e-300)
+        sigma[ok] = np.exp2(np.round(-0.5 * np.log2(h[ok])))
+        return sigma
 
     def pack(self, D, E, R, A0, A1, A2) -> np.ndarray:
         x = np.zeros(self.n_x)
@@ -811,6 +896,7 @@ def fit_nlp(
         root_bounds = (rb[0].lower, rb[0].upper)
     lo, hi = root_bounds if root_bounds is not None else default_root_bounds(data, table)
     lo, hi = float(lo), float(hi)
+    settings = replace(settings, min_gap=_gap(settings, extra))
     if free_roots and roots is None and lo < hi < 0:
         R0 = initial_free_roots(data, m, lo, hi, settings.min_gap)
     if free_roots:
@@ -864,19 +950,29 @@ def fit_nlp(
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ws = fit_als(data, roots=rs, constraints=table, weighting=W,
                              max_cycles=settings.warm_start_cycles, rtol=1e-10)
+        at_optimum = False
         if settings.varpro_max_iter and not extra:
-            ws = _projected(data, table, W, ws, settings.varpro_max_iter,
-                            (lo, hi, settings.min_gap) if free_roots else None)
+            ws, at_optimum = _projected(data, table, W, ws, settings.varpro_max_iter,
+                                        (lo, hi, settings.min_gap) if free_roots else None)
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
         ws_viol, _ = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol
         scale = max(ws.eps_total**2, scale_floor)
-        solver = builder.solver(scale)
+        solver = builder.solver(scale, warm=at_optimum)
+        # at a projected optimum Ipopt solves in Jacobi-scaled variables; from an ALS
+        # start it stays in x (there the scaling made it slower: fighter m = 12, gap
+        # 0.35 from 200 projection steps, 3000 iterations against 1915)
+        if at_optimum:
+            sigma = builder.variable_scale(x0, scale)
+            args = {"x0": x0 / sigma, "p": sigma, "lbx": builder.lbx / sigma,
+                    "ubx": builder.ubx / sigma}
+        else:
+            sigma = 1.0
+            args = {"x0": x0, "p": np.zeros(0), "lbx": builder.lbx, "ubx": builder.ubx}
         with ipopt_interruptible():  # Ctrl-C ends the solve and raises KeyboardInterrupt
-            sol = solver(x0=x0, p=np.zeros(0), lbx=builder.lbx, ubx=builder.ubx,
-                         lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
+            sol = solver(**args, lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
         stats = solver.stats()
-        x = np.asarray(sol["x"]).ravel()
+        x = sigma * np.asarray(sol["x"]).ravel()
         viol, extra_v = builder.violations(x)
         eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
         if not extra:
@@ -962,6 +1058,7 @@ def fit_nlp(
         free_roots=bool(free_roots), best_start=int(best["start"]),
         root_activity=root_activity(R, lo, hi, settings.min_gap) if free_roots else [],
         root_bounds=(lo, hi) if free_roots else None,
+        min_gap=float(settings.min_gap) if free_roots else None,
     )
 
 
@@ -969,23 +1066,26 @@ def _projected(data, table, W, ws, max_iter, free=None):
     """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`), over
     E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots; then one ALS
     cycle (which never raises eps_t); the ALS result where the projection does not
-    improve on it."""
+    improve on it. Also whether the projection stopped before its step cap (the start
+    is then an optimum of the same problem, and Ipopt is started as from one)."""
     R = ws.R
     try:
         if free is None:
-            D, E, eps, _ = refine_lags(build_term_system(data, table, W, R), ws.E,
-                                       max_iter=max_iter)
+            D, E, eps, steps = refine_lags(build_term_system(data, table, W, R), ws.E,
+                                           max_iter=max_iter)
         else:
-            D, E, R, eps, _ = refine_lags_and_roots(
+            D, E, R, eps, steps = refine_lags_and_roots(
                 data, table, W, ws.R, ws.E, bounds=free[:2], gap=free[2], max_iter=max_iter)
     except ValueError:
-        return ws
+        return ws, False
+    # it stopped before its cap: no step lowers eps_t any more (a stationary point)
+    stopped = steps < max_iter
     if not eps < ws.eps_total:
-        return ws
+        return ws, stopped  # no step from the ALS point lowered eps_t
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return fit_als(data, roots=R, constraints=table, weighting=W,
-                       D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0)
+                       D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
 def _polish(builder, data, table, W, x):

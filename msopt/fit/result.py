@@ -146,7 +146,8 @@ _SCALARS = ("method", "weighting", "eps_total", "max_constraint_violation", "suc
             "status", "message", "nit", "time_s", "n_lag_states")
 # solver records of fit_nlp (and Roger's realization); JSON values, kept by save/load
 _RECORDS = ("solver_status", "ipopt", "starts", "warm_start_eps", "extra_violations",
-            "free_roots", "best_start", "root_activity", "root_bounds", "realization")
+            "free_roots", "best_start", "root_activity", "root_bounds", "min_gap",
+            "realization")
 
 
 @dataclass(frozen=True)
@@ -286,7 +287,8 @@ class FitResult(OptimizeResult):
     ``ipopt`` (status, iterations, objective, constraint violation, time of the best
     start), ``starts`` (one record per start), ``warm_start_eps``, ``extra_violations``
     (per extra constraint), ``free_roots``, ``best_start`` and, with free roots,
-    ``root_bounds`` and ``root_activity``. :meth:`save` and :meth:`load` keep all of them.
+    ``root_bounds``, ``min_gap`` (the minimum relative root gap used) and
+    ``root_activity``. :meth:`save` and :meth:`load` keep all of them.
     """
 
     def __repr__(self) -> str:
