@@ -104,10 +104,10 @@ def _one_c(case, varpro=0):
 
 def bench_c():
     print("(c) NLP (roots fixed at the default rule, ALS warm start), time and peak memory")
-    print("    (varpro: NLPSettings(varpro_max_iter=200) refines the warm start)")
+    print("    (varpro: NLPSettings(varpro_max_iter=1000), the default, refines the warm start)")
     print(f"{'case':>8} {'varpro':>6} {'n_k x rows x cols':>18} {'m':>3} {'warm eps':>9} "
           f"{'NLP eps':>9} {'status':>22} {'it':>5} {'wall s':>7} {'peak GiB':>9}")
-    for case, vp in (("26x32", 0), ("26x32", 200), ("100x100", 0), ("100x100", 200)):
+    for case, vp in (("26x32", 0), ("26x32", 1000), ("100x100", 0), ("100x100", 1000)):
         out = subprocess.run([sys.executable, __file__, "_c", case, str(vp)],
                              capture_output=True, text=True,
                              check=True).stdout.strip().splitlines()[-1]
@@ -158,13 +158,14 @@ def bench_e():
     import problems
     from msopt.fit import NLPSettings, fit_nlp
 
-    print("(e) free-root NLP on the real DLM tables (problem constraints, one start); "
-          "varpro: NLPSettings(varpro_max_iter=200)")
-    print(f"{'problem':>10} {'varpro':>6} {'m':>3} {'eps_t':>9} {'status':>28} {'it':>5} "
-          f"{'wall s':>7}")
+    print("(e) free-root NLP on the real DLM tables (problem constraints, one start):\n"
+          "    the defaults (variable projection, 1000 steps, min_gap 0.35) and Ipopt from\n"
+          "    the ALS warm start alone (varpro_max_iter=0, its default min_gap 0.5)")
+    print(f"{'problem':>10} {'varpro':>6} {'gap':>5} {'m':>3} {'eps_t':>9} {'status':>28} "
+          f"{'it':>5} {'wall s':>7}")
     for name in ("fighter", "transport"):
         p = problems.load(name)
-        for vp in (0, 200):
+        for vp in (1000, 0):
             eps = {}
             for m in (8, 12):
                 t = time.perf_counter()
@@ -173,8 +174,8 @@ def bench_e():
                     r = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True,
                                 settings=NLPSettings(varpro_max_iter=vp))
                 eps[m] = r.eps_total
-                print(f"{name:>10} {vp:6d} {m:3d} {r.eps_total:9.5f} {r.solver_status:>28} "
-                      f"{r.nit:5d} {time.perf_counter() - t:7.1f}")
+                print(f"{name:>10} {vp:6d} {r.min_gap:5.2f} {m:3d} {r.eps_total:9.5f} "
+                      f"{r.solver_status:>28} {r.nit:5d} {time.perf_counter() - t:7.1f}")
             print(f"{'':>10} {'':>6} eps_t m = 8 -> 12: {100 * (eps[12] / eps[8] - 1):+.1f} %")
 
 
