@@ -85,8 +85,12 @@ class FitSpec:
         start).
     varpro_max_iter : int
         NLP: Levenberg-Marquardt steps of variable projection (over E and, with free
-        roots, the roots) after each ALS warm start (default 200; 0: none, Ipopt from
+        roots, the roots) after each ALS warm start (default 1000; 0: none, Ipopt from
         the ALS warm start; :mod:`msopt.fit.varpro`).
+    blas_threads : int
+        NLP: threads of the BLAS inside Ipopt's MUMPS during the fit (default 1: the
+        numbers do not depend on the number of cores; 0: one per core, faster on large
+        tables on an idle machine; ``NLPSettings.blas_threads``).
     preserve_flutter : {"none", "all", "first"}
         NLP: constrain the fit to reproduce the p-k flutter points of the speed sweep
         (all crossings or the first); the problem file also takes true / false.
@@ -122,6 +126,9 @@ class FitSpec:
                       "start)", methods=("nlp",))
     varpro_max_iter: int = _opt(1000, "variable-projection steps after each ALS warm start "
                                 "(0: none)", methods=("nlp",))
+    blas_threads: int = _opt(1, "threads of the BLAS in Ipopt's MUMPS (0: one per core; "
+                             "1, the default, gives the same numbers on any machine)",
+                             methods=("nlp",))
     preserve_flutter: Literal["none", "all", "first"] = _opt(
         "none", "keep the p-k flutter points of the speed sweep (all, or the first)",
         methods=("nlp",))
@@ -142,7 +149,7 @@ class FitSpec:
             raise ValueError("give fit n_roots or fit roots, not both")
         for name, least in (("n_roots", 1), ("starts", 1), ("max_cycles", 1),
                             ("warm_start_cycles", 1), ("max_iter", 1),
-                            ("varpro_max_iter", 0)):
+                            ("varpro_max_iter", 0), ("blas_threads", 0)):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or int(v) != v or v < least):
                 raise ValueError(f"fit {name} must be an integer >= {least}, got {v!r}")
@@ -190,7 +197,8 @@ class FitSpec:
         gap = None if self.min_gap is None else float(self.min_gap)
         kw = {"max_iter": int(self.max_iter), "min_gap": gap,
               "warm_start_cycles": int(self.warm_start_cycles), "tol": float(self.tol),
-              "varpro_max_iter": int(self.varpro_max_iter)}
+              "varpro_max_iter": int(self.varpro_max_iter),
+              "blas_threads": int(self.blas_threads)}
         kw.update(overrides)
         return NLPSettings(**kw)
 

@@ -42,6 +42,23 @@ def exact():
     return M, table_of(M)
 
 
+@pytest.fixture
+def blas_at_two_threads():
+    """CasADi's bundled OpenBLAS set to 2 threads for the test, restored afterwards
+    (skipped where it is not found)."""
+    from msopt.fit._common import _casadi_blas
+
+    blas = _casadi_blas()
+    if blas is None:
+        pytest.skip("CasADi's bundled OpenBLAS was not found")
+    before = blas.openblas_get_num_threads()
+    blas.openblas_set_num_threads(2)
+    try:
+        yield blas
+    finally:
+        blas.openblas_set_num_threads(before)
+
+
 def section_pk_damping(U, M, K, rho, b, a, omegas, *, imag_min=0.0, iters=500):
     """Real part of the least damped oscillatory root of a typical section at speed U by a
     minimal p-k iteration on the closed-form Theodorsen forces (independent of msopt):

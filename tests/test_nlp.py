@@ -407,27 +407,18 @@ def test_numbers_do_not_depend_on_the_blas_thread_count():
     assert out[0] == out[1]
 
 
-def test_fits_restore_the_blas_thread_count():
-    from msopt.fit._common import _casadi_blas
-
-    blas = _casadi_blas()
-    if blas is None:
-        pytest.skip("CasADi's bundled OpenBLAS was not found")
-    before = blas.openblas_get_num_threads()
-    blas.openblas_set_num_threads(2)
-    try:
-        seen = []
-        fit_nlp(problems.load("fighter").aero, lags=2,
-                callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
-        assert seen == [1]
-        assert blas.openblas_get_num_threads() == 2
-        fit_nlp(problems.load("fighter").aero, lags=2, settings=NLPSettings(blas_threads=0),
-                callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
-        assert seen == [1, 2]
-        with pytest.raises(ValueError, match="blas_threads must be an integer >= 0, got -1"):
-            NLPSettings(blas_threads=-1)
-    finally:
-        blas.openblas_set_num_threads(before)
+def test_fits_restore_the_blas_thread_count(blas_at_two_threads):
+    blas = blas_at_two_threads
+    seen = []
+    fit_nlp(problems.load("fighter").aero, lags=2,
+            callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
+    assert seen == [1]
+    assert blas.openblas_get_num_threads() == 2
+    fit_nlp(problems.load("fighter").aero, lags=2, settings=NLPSettings(blas_threads=0),
+            callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
+    assert seen == [1, 2]
+    with pytest.raises(ValueError, match="blas_threads must be an integer >= 0, got -1"):
+        NLPSettings(blas_threads=-1)
 
 
 def test_capped_runs_keep_their_progress_and_repeat_exactly():

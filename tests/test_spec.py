@@ -18,7 +18,8 @@ from msopt.problemfile import ProblemFileError, parse_spec
 README = Path(__file__).resolve().parents[1] / "README.md"
 NON_DEFAULT = {"free_roots": True, "starts": 3, "seed": 4, "root_bounds": (-3.0, -0.01),
                "min_gap": 0.25, "max_cycles": 7, "rtol": 1e-3, "warm_start_cycles": 9,
-               "max_iter": 11, "tol": 1e-6, "varpro_max_iter": 5, "preserve_flutter": "first",
+               "max_iter": 11, "tol": 1e-6, "varpro_max_iter": 5, "blas_threads": 0,
+               "preserve_flutter": "first",
                "extra": (object(),)}
 
 
@@ -138,3 +139,19 @@ def test_problems_come_from_the_registry_not_an_import(monkeypatch):
     assert registry.names()[-1] == "my_wing" and "ha145b" in registry.names()
     with pytest.raises(ValueError, match="neither a bundled problem .*my_wing"):
         load_problem("nowhere")
+
+
+def test_blas_threads_of_a_problem_file_and_flag_reach_the_fit(blas_at_two_threads):
+    """``[fit] blas_threads`` / ``--blas-threads``: the BLAS thread count in Ipopt's MUMPS
+    during the fit (checked from inside the fit with CasADi's OpenBLAS), restored after."""
+    spec = parse_spec('[data]\nsource = "fighter"\n[fit]\nn_roots = 2\nblas_threads = 0\n').fit
+    assert spec.nlp_settings().blas_threads == 0
+    assert FitSpec.from_args(_fit_args("--blas-threads", "0")).blas_threads == 0
+    assert FitSpec().nlp_settings().blas_threads == 1
+    with pytest.raises(ValueError, match="fit blas_threads must be an integer >= 0"):
+        FitSpec(blas_threads=-1)
+    blas = blas_at_two_threads
+    seen = []
+    fit_nlp(problems.load("fighter").aero, lags=2, settings=spec.nlp_settings(),
+            callback=lambda i, n, rec: seen.append(blas.openblas_get_num_threads()))
+    assert seen == [2] and blas.openblas_get_num_threads() == 2
