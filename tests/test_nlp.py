@@ -14,6 +14,7 @@ from msopt import AeroData, Constraints
 from msopt.fit import (
     A2Bound,
     Custom,
+    FitResult,
     MatchAt,
     NLPSettings,
     RootBounds,
@@ -480,12 +481,10 @@ def test_ipopt_confirms_a_projected_optimum_with_close_roots():
     np.testing.assert_allclose(res.R, -5.0 / 1.35 ** np.arange(11, -1, -1), rtol=1e-8)
 
 
-def test_default_gap_is_closer_where_the_projection_runs():
+def test_default_gap_is_closer_where_the_projection_runs(tmp_path):
     """min_gap None: 0.35 with the variable projection, 0.5 for Ipopt from ALS alone
     (varpro_max_iter = 0, or extra constraints, which the projection does not know); a
     given gap is used as is; the result records the gap and the roots keep it."""
-    from msopt.fit import A2Bound
-
     p = problems.load("ha145b")
     kw = dict(lags=4, constraints=p.constraints, free_roots=True)
     cases = [(NLPSettings(), (), 0.35), (NLPSettings(varpro_max_iter=0), (), 0.5),
@@ -496,3 +495,5 @@ def test_default_gap_is_closer_where_the_projection_runs():
         assert res.min_gap == gap
         assert np.all(res.roots[1:] <= (1 + gap) * res.roots[:-1] * (1 - 1e-12))
     assert fit_nlp(p.aero, lags=4, constraints=p.constraints).get("min_gap") is None
+    res.save(tmp_path / "fit.npz")  # the gap is kept by save / load
+    assert FitResult.load(tmp_path / "fit.npz").min_gap == 0.8
