@@ -26,9 +26,20 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ._terms import coefficient_basis, lag_basis
+from ._terms import coefficient_basis, lag_basis, lag_basis_derivative
 
 __all__ = ["StructuredHessian"]
+
+
+def _lag_bases(k, R):
+    """:func:`lag_basis` at k and its first and second derivatives with respect to each
+    root (real rows, then imaginary rows)."""
+    kk = np.asarray(k, dtype=float)[:, None]
+    r = np.asarray(R, dtype=float)[None, :]
+    den = kk**2 + r**2
+    d2 = np.vstack([2 * kk**2 * (3 * r**2 - kk**2) / den**3,
+                    2 * kk * r * (3 * kk**2 - r**2) / den**3])
+    return lag_basis(k, R), lag_basis_derivative(k, R), d2
 
 
 class StructuredHessian(ca.Callback):
@@ -78,23 +89,14 @@ class StructuredHessian(ca.Callback):
 
     def _set_roots(self, R):
         """Lag basis and its root derivatives, and the weighted products built on them."""
-        k = self.k[:, None]
         r = np.asarray(R, dtype=float)[None, :]
-        den = k**2 + r**2
-        self.Phi = lag_basis(self.k, R)
-        d1 = np.vstack([-2 * r * k**2 / den**2, k * (r**2 - k**2) / den**2])
-        d2 = np.vstack([2 * k**2 * (3 * r**2 - k**2) / den**3,
-                        2 * k * r * (3 * k**2 - r**2) / den**3])
+        self.Phi, d1, d2 = _lag_bases(self.k, R)
         self.Phi1, self.Phi2 = d1, d2
         # constraint rows: the table rows, the slope at k = 0 (-1/r and derivatives), then
-        # the real and imaginary rows at the further k of the constraints
-        ke = self.k_extra[:, None]
-        de = ke**2 + r**2
-        ex0 = np.stack([ke**2 / de, -ke * r / de], axis=1).reshape(-1, r.size)
-        ex1 = np.stack([-2 * r * ke**2 / de**2, ke * (r**2 - ke**2) / de**2],
-                       axis=1).reshape(-1, r.size)
-        ex2 = np.stack([2 * ke**2 * (3 * r**2 - ke**2) / de**3,
-                        2 * ke * r * (3 * ke**2 - r**2) / de**3], axis=1).reshape(-1, r.size)
+        # the real and imaginary rows at the further k of the constraints (per k: Re, Im)
+        nke = self.k_extra.size
+        ex0, ex1, ex2 = (a.reshape(2, nke, r.size).transpose(1, 0, 2).reshape(-1, r.size)
+                         for a in _lag_bases(self.k_extra, R))
         self.Phic = np.vstack([self.Phi, -1.0 / r, ex0])
         self.Phi1c = np.vstack([d1, 1.0 / r**2, ex1])
         self.Phi2c = np.vstack([d2, -2.0 / r**3, ex2])

@@ -955,7 +955,7 @@ def fit_nlp(
             ws, at_optimum = _projected(data, table, W, ws, settings.varpro_max_iter,
                                         (lo, hi, settings.min_gap) if free_roots else None)
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
-        ws_viol, _ = builder.violations(x0)
+        ws_viol, ws_extra_v = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol
         scale = max(ws.eps_total**2, scale_floor)
         solver = builder.solver(scale, warm=at_optimum)
@@ -1008,7 +1008,7 @@ def fit_nlp(
         # the warm start is a candidate too: the result is never worse than it
         if ws_feasible and (not feasible or eps > ws.eps_total):
             cand.update(x=x0, eps=float(ws.eps_total), feasible=True, viol=ws_viol,
-                        extra_v=builder.violations(x0)[1], fell_back=not converged,
+                        extra_v=ws_extra_v, fell_back=not converged,
                         ipopt_eps=eps)
         if best is None or _better(cand, best):
             best = cand

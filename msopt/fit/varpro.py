@@ -16,15 +16,16 @@ minimized here by Levenberg-Marquardt steps on the full Jacobian of Golub and Pe
 :func:`_normal_equations`). Alternating least squares crawls along the narrow valley the
 nearly collinear lag functions make (thousands of cycles on the bundled DLM tables at
 m = 12); the projected problem does not: on the fighter at m = 12 with fixed roots it
-reaches the fixed-root optimum in 93 steps (0.23 s) where 300 ALS cycles stop 37 % above
-it, and Ipopt started there confirms it in 2 iterations.
+reaches the fixed-root optimum in 93 steps (0.13 s on one thread) where 300 ALS cycles
+stop 37 % above it, and Ipopt started there confirms it in 2 iterations.
 
 With free roots (:func:`refine_lags_and_roots`) the roots join E as unknowns, in
 ``u = log(-r)`` where the bounds and the minimum gap are linear; ``Psi`` depends on
 each root through its own column only (``TermSystem.dPsi``). The steps respect the
 root constraints by an active set on those already met with equality and a projection
 back onto the feasible roots. :func:`msopt.fit.fit_nlp` runs it after each ALS warm
-start (``NLPSettings(varpro_max_iter=200)`` by default) and hands the result to Ipopt.
+start (``NLPSettings(varpro_max_iter=1000)`` by default) and hands the result to Ipopt,
+which starts there as from an optimum when the projection stopped before its cap.
 """
 
 from __future__ import annotations
