@@ -89,7 +89,9 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
 
 
 def _flutter_errors(res, check, baseline):
-    """State-space flutter errors (%) of a fit against the p-k baseline point."""
+    """State-space flutter errors (%) of a fit against the p-k baseline point, and
+    ``stable_start``: False when the model has a root unstable at the first speed of the
+    sweep, where p-k on the table has none (a fit artefact; the row then fails)."""
     from .flutter import compare_flutter, statespace_flutter
 
     try:
@@ -98,11 +100,16 @@ def _flutter_errors(res, check, baseline):
             ss = statespace_flutter(res, check.structure, rho=check.rho,
                                     velocities=check.velocities)
         e = compare_flutter(ss.first(), baseline)
-    except ValueError as exc:  # e.g. unstable at the first speed: no comparable point
+    except ValueError as exc:  # unstable at the first speed inside the table's k range
         return {"flutter_speed_pct": None, "flutter_frequency_pct": None,
-                "flutter_note": str(exc)}
+                "flutter_note": str(exc), "stable_start": False}
+    note = "" if ss.first() else "no state-space flutter in the sweep"
+    if ss.unstable_at_start:
+        u = ss.unstable_at_start[0]
+        note = (f"model unstable at the first speed (root {complex(*u['root']):.4g}, "
+                f"{u['branch']}): {u['cause']}")
     return {"flutter_speed_pct": e.speed_pct, "flutter_frequency_pct": e.frequency_pct,
-            "flutter_note": "" if ss.first() else "no state-space flutter in the sweep"}
+            "flutter_note": note, "stable_start": not ss.unstable_at_start}
 
 
 @dataclass(frozen=True)
@@ -128,7 +135,9 @@ class ComparisonRow(Record):
     flutter_speed_pct, flutter_frequency_pct : float or None
         With a flutter check: state-space flutter errors against p-k (percent).
     flutter_note : str
-        With a flutter check: why there is no error (e.g. no flutter in the sweep).
+        With a flutter check: why there is no error (e.g. no flutter in the sweep), or a
+        root of the model unstable at the first speed with its cause and remedy (the
+        row then has ``success`` False: p-k on the table is stable there).
     """
 
     m: int
@@ -202,7 +211,11 @@ def _compare_one(data, m, constraints, weighting, fit, methods, check=None, base
     for row, f in zip(rows, fits, strict=True):
         row["m"] = int(m)
         if check is not None:
-            row.update(_flutter_errors(f, check, baseline))
+            fl = _flutter_errors(f, check, baseline)
+            if not fl.pop("stable_start"):  # the model must be stable where p-k is
+                row["success"] = False
+                row["message"] = f"{row['message']}; {fl['flutter_note']}"
+            row.update(fl)
     return [ComparisonRow(**row) for row in rows]
 
 

@@ -754,9 +754,14 @@ def _diagnose(lam, vec, fit, structure, fc, tol):
     k = abs(lam.imag) * d.b / fc.V
     if abs(lam.imag) > tol:
         if k > d.k[-1]:
+            i = int(np.argmax(np.abs(vec[:n_s])))
+            a1 = float(np.asarray(fit.A1)[i, i]) if i < n_s else 0.0
+            why = (f" (its largest modal part, {d.col_labels[i]}, has A1 = {a1:.3g} > 0: "
+                   f"aerodynamic anti-damping as k grows)" if a1 > 0 else "")
             return (f"oscillatory root at k = {k:.3g}, beyond the table's k_max = "
-                    f"{d.k[-1]:g}: the fit extrapolates there. Hint: start the sweep at a "
-                    f"higher speed or tabulate higher k")
+                    f"{d.k[-1]:g}: the fit extrapolates there{why}. Hint: refit with "
+                    f"HighFrequencyDamping() (A1_ii <= 0), start the sweep at a higher "
+                    f"speed, or tabulate higher k")
         return (f"oscillatory instability at k = {k:.3g} inside the table's range: flutter "
                 f"below the first speed. Hint: start the sweep lower")
     if d.rigid_modes:

@@ -18,17 +18,19 @@ import pytest
 import problems
 from msopt import AeroData
 from msopt.compare import FlutterCheck, compare
-from msopt.fit import FlutterPoint, PreserveFlutter, fit_nlp
+from msopt.fit import FlutterPoint, HighFrequencyDamping, PreserveFlutter, fit_nlp
 from msopt.flutter import QInterpolator, compare_flutter, pk_flutter, statespace_flutter
 
 
-def _check(name, m, velocities=None, tol_pct=0.05, first_only=False):
+def _check(name, m, velocities=None, tol_pct=0.05, first_only=False, also=()):
     p = problems.load(name)
     V = p.velocities if velocities is None else velocities
     pk = pk_flutter(p.aero, p.structure, p.rho, V)
     keep = PreserveFlutter(p.structure, p.rho, V, first_only=first_only)
-    fit = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True, extra=[keep])
-    plain = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True)
+    fit = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True,
+                  extra=[keep, *also])
+    plain = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True,
+                    extra=list(also))
     ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=V)
     e = compare_flutter(ss.first(), pk.first())
     print(f"{name} m={m}: eps_t {plain.eps_total:.5f} -> {fit.eps_total:.5f} with the flutter "
@@ -64,7 +66,21 @@ def test_roll_wing_six_lags():
 
 
 def test_fighter_eight_lags():
-    _check("fighter", 8, velocities=np.linspace(150.0, 450.0, 61), tol_pct=0.2)
+    """The free-root fits of the fighter at m = 8 place a positive A1 on an elastic
+    mode: a root unstable beyond the table's k (k = 7 at 150 m/s), named with its cause
+    and remedy; HighFrequencyDamping() removes it, and the preserving fit is exact."""
+    p = problems.load("fighter")
+    V = np.linspace(150.0, 450.0, 61)
+    plain = fit_nlp(p.aero, lags=8, constraints=p.constraints, free_roots=True)
+    with pytest.warns(RuntimeWarning, match=r"beyond the table's k_max = 2.5: the fit "
+                      r"extrapolates there \(its largest modal part, mode\d+, has A1 = "
+                      r"[0-9.]+ > 0.*HighFrequencyDamping"):
+        ss = statespace_flutter(plain, p.structure, rho=p.rho, velocities=V)
+    assert ss.unstable_at_start and ss.unstable_at_start[0]["kind"] == "oscillatory"
+    _, _, fit = _check("fighter", 8, velocities=V, tol_pct=0.2,
+                       also=[HighFrequencyDamping()])
+    el = [i for i in range(p.aero.n_s) if i not in p.aero.rigid_modes]
+    assert np.diag(fit.A1)[el].max() <= 1e-8 * np.abs(p.aero.Q).max()
 
 
 def test_transport_six_lags():

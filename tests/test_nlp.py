@@ -482,13 +482,13 @@ def test_ipopt_confirms_a_projected_optimum_with_close_roots():
 
 
 def test_default_gap_is_closer_where_the_projection_runs(tmp_path):
-    """min_gap None: 0.35 with the variable projection, 0.5 for Ipopt from ALS alone
-    (varpro_max_iter = 0, or extra constraints, which the projection does not know); a
+    """min_gap None: 0.35 with the variable projection (with or without extra
+    constraints, which it meets), 0.5 for Ipopt from ALS alone (varpro_max_iter = 0); a
     given gap is used as is; the result records the gap and the roots keep it."""
     p = problems.load("ha145b")
     kw = dict(lags=4, constraints=p.constraints, free_roots=True)
     cases = [(NLPSettings(), (), 0.35), (NLPSettings(varpro_max_iter=0), (), 0.5),
-             (NLPSettings(), (A2Bound(10.0, rows=[0]),), 0.5),
+             (NLPSettings(), (A2Bound(10.0, rows=[0]),), 0.35),
              (NLPSettings(min_gap=0.8), (), 0.8)]
     for settings, extra, gap in cases:
         res = fit_nlp(p.aero, settings=settings, extra=extra, **kw)

@@ -34,7 +34,7 @@ def _check_spec(ns):  # run_fit with the defaults: the free-root NLP of fit_nlp 
 
 def _check_custom(ns):
     assert ns["fit"].success
-    assert ns["fit"].eps_total == pytest.approx(0.46337, abs=5e-6)
+    assert ns["fit"].eps_total == pytest.approx(0.44800, abs=5e-6)
     assert max(ns["fit"].extra_violations.values()) < 1e-8
 
 
@@ -55,7 +55,7 @@ def _check_free_free(ns):  # fighter (recorded; rigid branches checked in test_f
 
 
 def _check_preserve(ns):  # HA145B m = 4: the p-k flutter points kept exactly
-    assert ns["fit"].eps_total == pytest.approx(0.2053, abs=5e-5)
+    assert ns["fit"].eps_total == pytest.approx(0.2041, abs=5e-5)
     assert max(ns["fit"].extra_violations.values()) < 1e-8
     h, V = ns["h"], ns["V"]
     err = compare_flutter(ns["ss"].first(),

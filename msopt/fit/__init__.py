@@ -6,12 +6,14 @@ from .custom import (
     A2Bound,
     Custom,
     FlutterPoint,
+    HighFrequencyDamping,
     MatchAt,
     PreserveFlutter,
     RootBounds,
     SlopeAtZero,
     SymbolicApproximation,
 )
+from .linear import LinearRows
 from .nlp import NLPSettings, default_root_bounds, fit_nlp, root_activity
 from .result import (
     FitResult,
@@ -28,5 +30,5 @@ __all__ = [
     "default_roots", "default_root_bounds", "check_roots", "evaluate_approximation",
     "fit_errors", "slope_at_zero", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
     "SymbolicApproximation", "root_activity", "FlutterPoint", "PreserveFlutter", "StartRecord",
-    "SolverStats",
+    "SolverStats", "HighFrequencyDamping", "LinearRows",
 ]

@@ -88,9 +88,17 @@ class TermSystem:
     alpha : ndarray, shape (n_rows, n_cols, 3)
     Gamma : ndarray, shape (n_rows, n_cols, 3, m)
     roots : ndarray, shape (m,)
-    dPsi : ndarray, shape (n_rows, n_cols, 2 n_k, m), or None
-        ``d Psi[..., p] / d r_p`` (column p of Psi depends on root p only), when built
-        with ``derivative=True``.
+    N : ndarray, shape (n_rows, n_cols, 3, 3)
+        Per term a basis of the coefficients the table constraints leave free (columns
+        beyond their number are zero): ``a = alpha + Gamma v + N delta`` for any
+        ``delta`` meets the term's constraints.
+    Gz : ndarray, shape (n_rows, n_cols, 3, 3)
+        ``(W Z N)^T (W Z N)``: moving the free coefficients by ``delta`` from their
+        least-squares values adds ``delta^T Gz delta`` to the squared error (the
+        residual ``b - Psi v`` is orthogonal to ``W Z N``).
+    dPsi, dGamma : ndarray, or None
+        ``d Psi[..., p] / d r_p`` and ``d Gamma[..., p] / d r_p`` (column p depends on
+        root p only), when built with ``derivative=True``.
     """
 
     b: np.ndarray
@@ -98,7 +106,10 @@ class TermSystem:
     alpha: np.ndarray
     Gamma: np.ndarray
     roots: np.ndarray
+    N: np.ndarray | None = None
+    Gz: np.ndarray | None = None
     dPsi: np.ndarray | None = None
+    dGamma: np.ndarray | None = None
 
     def residual(self, v: np.ndarray) -> np.ndarray:
         """Weighted residuals ``b - Psi v`` for lag coefficients v (n_rows, n_cols, m)."""
@@ -138,6 +149,9 @@ def build_term_system(
     alpha = np.empty((n_r, n_c, 3))
     Gamma = np.empty((n_r, n_c, 3, m))
     dPsi = np.empty((n_r, n_c, L, m)) if derivative else None
+    dGamma = np.empty((n_r, n_c, 3, m)) if derivative else None
+    Nall = np.zeros((n_r, n_c, 3, 3))
+    Gz = np.zeros((n_r, n_c, 3, 3))
     slope_row = -1.0 / roots  # the slope constraint's lag row, and its root derivative
     if derivative:
         slope_row = np.r_[slope_row, 1.0 / roots**2]
@@ -185,6 +199,7 @@ def build_term_system(
         a_part = c @ Hp.T  # (T, 3)
         G_part = np.broadcast_to(-(Hp @ Hv), (T, 3, n_v))
         p = N.shape[1]
+        Nall[sel, :, :p] = N
         if p:
             Z2 = ws[:, :, None] * (Z @ N)[None]  # (T, L, p)
             Z2p = np.linalg.pinv(Z2, rcond=1e-12)  # (T, p, L)
@@ -194,10 +209,13 @@ def build_term_system(
             Phi1 = Phi1 - np.einsum("tlp,tpm->tlm", Z2, z_P)
             a_part = a_part + z_y @ N.T
             G_part = G_part - np.einsum("ap,tpm->tam", N, z_P)
+            Gz[sel, :p, :p] = np.einsum("tlp,tlq->tpq", Z2, Z2)
         b[sel] = y1
         Psi[sel] = Phi1[..., :m]
         alpha[sel] = a_part
         Gamma[sel] = G_part[..., :m]
         if derivative:
             dPsi[sel] = Phi1[..., m:]
-    return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots, dPsi=dPsi)
+            dGamma[sel] = G_part[..., m:]
+    return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots, N=Nall, Gz=Gz,
+                      dPsi=dPsi, dGamma=dGamma)

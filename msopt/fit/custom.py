@@ -7,6 +7,8 @@ sequence of them as ``extra``. Built-ins:
 * :class:`SlopeAtZero` - ``dQ~/d(ik)`` at k -> 0 equal to the table's (rigid-body
   columns, the paper's ``k_g = k_2`` trick done exactly);
 * :class:`A2Bound` - ``|A2_ij| <= c``;
+* :class:`HighFrequencyDamping` - ``A1_ii <= 0``: no aerodynamic anti-damping beyond the
+  table;
 * :class:`RootBounds` - bounds on the free roots;
 * :class:`FlutterPoint` - the fitted forces reproduce a flutter point exactly, and
   :class:`PreserveFlutter`, one such point for every p-k flutter crossing of a sweep;
@@ -36,10 +38,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..aero import AeroData
+from .linear import LinearRows
 
 __all__ = [
     "SymbolicApproximation", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
-    "FlutterPoint", "PreserveFlutter", "term_mask",
+    "FlutterPoint", "PreserveFlutter", "HighFrequencyDamping", "term_mask", "linear_rows_of",
 ]
 
 
@@ -156,6 +159,57 @@ def _check_selection(owner: str, terms, columns, rows) -> None:
                                  f"non-negative integers, got {t!r}")
 
 
+def linear_rows_of(c, data: AeroData, table) -> LinearRows:
+    """The :class:`~msopt.fit.linear.LinearRows` of an extra constraint ``c`` (a built-in
+    or a user's own type with a ``linear_rows(data, table)`` method), checked against the
+    table's size.
+
+    Raises
+    ------
+    TypeError
+        ``c`` is not a constraint type.
+    """
+    make = getattr(c, "linear_rows", None)
+    if not callable(make):
+        raise TypeError(
+            f"extra constraints must be MatchAt, SlopeAtZero, A2Bound, RootBounds, "
+            f"FlutterPoint, PreserveFlutter, Custom or a type with a linear_rows(data, "
+            f"table) method, got {type(c).__name__}"
+        )
+    rows = make(data, table)
+    if not isinstance(rows, LinearRows):
+        raise TypeError(f"{type(c).__name__}.linear_rows must return a LinearRows, got "
+                        f"{type(rows).__name__}")
+    rows.check(data.n_rows, data.n_cols)
+    return rows
+
+
+def _check_duplicate(data, table, ell, mask, part, target) -> None:
+    """Refuse a MatchAt at tabulated ``k[ell]`` on a part the table already matches there."""
+    t = table
+    for kind, name in (("real", "real"), ("imag", "imaginary")):
+        if part not in (kind, "both"):
+            continue
+        if kind == "real":
+            has = (t.kf_index == ell) | ((t.k0 & ~t.a0_set) if t.k0_index == ell else False)
+            table_val = data.Q[ell].real
+            tv = np.asarray(target).real
+        else:
+            has = t.kg_index == ell
+            table_val = data.Q[ell].imag
+            tv = np.asarray(target).imag
+        both = mask & has
+        if both.any():
+            i, j = np.argwhere(both)[0]
+            same = np.isclose(tv[i, j], table_val[i, j], rtol=1e-12, atol=0)
+            what = "duplicates" if same else "contradicts"
+            raise ValueError(
+                f"MatchAt(k={data.k[ell]:g}, {part}) {what} the table constraint on "
+                f"term ({i}, {j}): its {name} part is already matched at that k"
+                + ("" if same else f" to {table_val[i, j]!r}, not {tv[i, j]!r}")
+            )
+
+
 @dataclass(frozen=True)
 class MatchAt:
     """Exact match of ``Q~_ij(ik)`` at one reduced frequency (equality).
@@ -192,6 +246,46 @@ class MatchAt:
     def name(self) -> str:
         return f"MatchAt(k={self.k:g}, {self.part})"
 
+    def linear_rows(self, data: AeroData, table) -> LinearRows:
+        """One equality per selected term and part (:class:`~msopt.fit.linear.LinearRows`).
+
+        Raises
+        ------
+        ValueError
+            No ``value`` at an untabulated k; terms outside the table; a part that the
+            table constraints already match at that k (a duplicate or a contradiction).
+        """
+        k = float(self.k)
+        mask = term_mask(data, self.terms, self.columns, self.rows)
+        hit = np.flatnonzero(np.isclose(data.k, k, rtol=1e-12, atol=0))
+        if hit.size:
+            k = float(data.k[hit[0]])  # the tabulated value itself
+        if self.value is None:
+            if hit.size == 0:
+                raise ValueError(
+                    f"MatchAt(k={k:g}) needs a value: k is not tabulated "
+                    f"(table k = {np.array2string(data.k, separator=', ')})"
+                )
+            target = data.Q[hit[0]]
+        else:
+            target = np.broadcast_to(np.asarray(self.value, dtype=complex), mask.shape)
+        if hit.size:
+            _check_duplicate(data, table, int(hit[0]), mask, self.part, target)
+        jj, ii = np.nonzero(mask.T)  # the terms in column-major order
+        parts = [(kd, tv) for kd, tv, name in ((0, target.real, "real"),
+                                              (1, target.imag, "imag"))
+                 if self.part in (name, "both")]
+        row, val, kind, col = [], [], [], []
+        for kd, tv in parts:
+            row.append(ii)
+            col.append(jj)
+            kind.append(np.full(ii.size, kd))
+            val.append(tv[ii, jj])
+        row, col, kind, val = (np.concatenate(x) for x in (row, col, kind, val))
+        n = row.size
+        return LinearRows(name=self.name, row=row, lower=val, upper=val, con=np.arange(n),
+                          col=col, kind=kind, k=np.full(n, k), weight=np.ones(n))
+
 
 @dataclass(frozen=True)
 class SlopeAtZero:
@@ -221,6 +315,36 @@ class SlopeAtZero:
     def name(self) -> str:
         return "SlopeAtZero"
 
+    def linear_rows(self, data: AeroData, table) -> LinearRows:
+        """One equality per selected term (:class:`~msopt.fit.linear.LinearRows`).
+
+        Raises
+        ------
+        ValueError
+            A selected term whose slope the table constraints already fix (rigid-body
+            columns).
+        """
+        mask = term_mask(data, self.terms, self.columns, self.rows)
+        both = mask & table.slope_set
+        if both.any():
+            i, j = np.argwhere(both)[0]
+            raise ValueError(
+                f"SlopeAtZero duplicates the rigid-body slope constraint of the table on "
+                f"term ({i}, {j}) (Constraints.rigid_body); select other terms or pass "
+                f"rigid_body=False"
+            )
+        if self.value is None:
+            from ..rigid import low_frequency
+
+            target = low_frequency(data).slope
+        else:
+            target = np.broadcast_to(np.asarray(self.value, dtype=float), mask.shape)
+        jj, ii = np.nonzero(mask.T)
+        n = ii.size
+        return LinearRows(name=self.name, row=ii, lower=target[ii, jj], upper=target[ii, jj],
+                          con=np.arange(n), col=jj, kind=np.full(n, 2), k=np.zeros(n),
+                          weight=np.ones(n))
+
 
 @dataclass(frozen=True)
 class A2Bound:
@@ -241,6 +365,73 @@ class A2Bound:
     @property
     def name(self) -> str:
         return f"A2Bound({self.bound:g})"
+
+    def linear_rows(self, data: AeroData, table) -> LinearRows:
+        """One inequality ``|A2_ij| <= bound`` per selected term."""
+        mask = term_mask(data, self.terms, self.columns, self.rows)
+        jj, ii = np.nonzero(mask.T)
+        n = ii.size
+        b = float(self.bound)
+        return LinearRows(name=self.name, row=ii, lower=-b, upper=b, con=np.arange(n),
+                          col=jj, kind=np.full(n, 3), k=np.zeros(n), weight=np.ones(n))
+
+
+@dataclass(frozen=True)
+class HighFrequencyDamping:
+    """No aerodynamic anti-damping where the approximation extrapolates beyond the table:
+    ``A1_ii <= limit`` on the diagonal of the selected structural modes (inequality).
+
+    As k grows without bound ``Im Q~_ii(ik) / k -> A1_ii`` (the lag terms' share falls
+    off as ``1/k``), so a positive ``A1_ii`` is a negative aerodynamic damping of mode i
+    at frequencies above the table's; a fit may place one there, the table cannot tell.
+    Its symptom is a state-space root unstable at a reduced frequency beyond ``k_max``
+    (reported as such by :func:`msopt.flutter.statespace_flutter`), and this constraint
+    is its remedy. It costs accuracy inside the table (fighter m = 8, free roots:
+    eps_t 0.0283 -> 0.0363).
+
+    Parameters
+    ----------
+    modes : sequence of int, optional
+        Structural modes (rows and columns of Q_ss); default the elastic ones (not
+        ``AeroData.rigid_modes``, whose slope at k = 0 the rigid-body constraints set).
+    limit : float
+        Upper bound of ``A1_ii`` (default 0).
+    """
+
+    modes: Sequence | None = None
+    limit: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(float(self.limit)):
+            raise ValueError(f"HighFrequencyDamping: limit must be finite, got {self.limit!r}")
+        if self.modes is not None and any(int(i) != i or i < 0 for i in self.modes):
+            raise ValueError(f"HighFrequencyDamping: modes must be non-negative integers, got "
+                             f"{list(self.modes)}")
+
+    @property
+    def name(self) -> str:
+        return f"HighFrequencyDamping({self.limit:g})"
+
+    def linear_rows(self, data: AeroData, table) -> LinearRows:
+        """One inequality ``A1_ii <= limit`` per selected mode.
+
+        Raises
+        ------
+        ValueError
+            A mode outside the structural modes.
+        """
+        if self.modes is None:
+            modes = [i for i in range(data.n_s) if i not in set(data.rigid_modes)]
+        else:
+            modes = [int(i) for i in self.modes]
+            bad = [i for i in modes if i >= data.n_s]
+            if bad:
+                raise ValueError(f"HighFrequencyDamping: mode {bad[0]} outside the "
+                                 f"{data.n_s} structural modes")
+        n = len(modes)
+        return LinearRows(name=self.name, row=modes, lower=-np.inf, upper=float(self.limit),
+                          con=np.arange(n), col=modes, kind=np.full(n, 4), k=np.zeros(n),
+                          weight=np.ones(n))
 
 
 @dataclass(frozen=True)
@@ -349,6 +540,47 @@ class FlutterPoint:
     @property
     def name(self) -> str:
         return f"FlutterPoint(V={self.speed:.6g}, omega={self.frequency:.6g})"
+
+    def linear_rows(self, data: AeroData, table) -> LinearRows:
+        """``Q~_ss(ik_f) phi = Q_ss(ik_f) phi``: the real parts of the n_s rows, then the
+        imaginary parts (:class:`~msopt.fit.linear.LinearRows`), with ``phi`` scaled to a
+        largest entry of 1.
+
+        Raises
+        ------
+        ValueError
+            A mode of the wrong size, or a tabulated ``k_f`` at which the table
+            constraints already match every structural term.
+        """
+        from ..flutter import QInterpolator
+
+        n = data.n_s
+        if self.mode.size != n:
+            raise ValueError(f"{self.name}: mode has {self.mode.size} entries, the table has "
+                             f"n_s = {n} structural modes")
+        k = self.k(data.b)
+        phi = self.mode / self.mode[np.argmax(np.abs(self.mode))]  # largest entry 1 (real)
+        hit = np.flatnonzero(data.k == k)
+        if hit.size:
+            ell = int(hit[0])
+            t = table
+            re_on = (t.kf_index[:n, :n] == ell) | (t.k0[:n, :n] & (t.k0_index == ell))
+            if re_on.all() and (t.kg_index[:n, :n] == ell).all():
+                raise ValueError(f"{self.name} is at a tabulated k = {k:g} where the table "
+                                 f"constraints already match every structural term")
+        target = QInterpolator(data)(k) @ phi
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        i, j = i.ravel(), j.ravel()
+        pr, pi = phi.real[j], phi.imag[j]
+        # Re: sum_j (phi_r Re Q~ - phi_i Im Q~); Im: sum_j (phi_i Re Q~ + phi_r Im Q~)
+        con = np.concatenate([i, i, n + i, n + i])
+        kind = np.concatenate([np.zeros_like(i), np.ones_like(i)] * 2)
+        w = np.concatenate([pr, -pi, pi, pr])
+        keep = w != 0.0
+        tv = np.concatenate([target.real, target.imag])
+        return LinearRows(name=self.name, row=np.r_[np.arange(n), np.arange(n)], lower=tv,
+                          upper=tv, con=con[keep], col=np.tile(j, 4)[keep],
+                          kind=kind[keep], k=np.full(int(keep.sum()), k), weight=w[keep])
 
 
 @dataclass(frozen=True)

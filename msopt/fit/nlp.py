@@ -33,6 +33,7 @@ import logging
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,21 +41,19 @@ from .._interrupt import ipopt_interruptible
 from ..aero import AeroData
 from ..constraints import ConstraintTable
 from ._common import check_roots, default_roots, prepare, single_threaded
+from ._rowcon import RowConstraints
 from ._terms import build_term_system, coefficient_basis, lag_basis, lag_basis_derivative
 from .als import _rebalance, fit_als
 from .custom import (
-    A2Bound,
     Custom,
-    FlutterPoint,
-    MatchAt,
     PreserveFlutter,
     RootBounds,
-    SlopeAtZero,
     SymbolicApproximation,
-    term_mask,
+    linear_rows_of,
 )
+from .linear import LinearRows
 from .result import FitResult, SolverStats, StartRecord, finish_result
-from .varpro import refine_lags, refine_lags_and_roots
+from .varpro import projected_coefficients, refine_lags, refine_lags_and_roots
 
 __all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots",
            "root_activity"]
@@ -205,11 +204,11 @@ DEFAULT_GAP = 0.35
 DEFAULT_GAP_IPOPT = 0.5
 
 
-def _gap(settings, extra) -> float:
+def _gap(settings) -> float:
     """``settings.min_gap``, or its default: closer roots where the projection runs."""
     if settings.min_gap is not None:
         return float(settings.min_gap)
-    return DEFAULT_GAP if settings.varpro_max_iter and not extra else DEFAULT_GAP_IPOPT
+    return DEFAULT_GAP if settings.varpro_max_iter else DEFAULT_GAP_IPOPT
 
 
 # Ipopt started at an optimum: no push of the start into the interior of its bounds and
@@ -330,12 +329,13 @@ class _Builder:
         scales.append(np.ones(m))
         lo, hi = bounds
         if free and m > 1:
-            order = (1 + _gap(settings, extras)) * R[: m - 1] - R[1:]
+            order = (1 + _gap(settings)) * R[: m - 1] - R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
             scales.append(np.ones(m - 1))
         n_before = len(blocks)
         q_max = max(1.0, float(np.abs(data.Q).max()))
         self._blocks = blocks  # the extras' structured rows are numbered from here
+        self.linear = []  # the extras' LinearRows, in order
         for c in extras:
             new = self._extra(c, ap, parts)
             blocks.extend(new)
@@ -385,154 +385,71 @@ class _Builder:
             self.con_terms.append((block, r, lin % n_r, lin // n_r, row, weight))
 
     def _extra(self, c, ap, parts):
-        ca, data = self.ca, self.data
-        n_r, n_c = self.n_r, self.n_c
-        if isinstance(c, MatchAt):
-            if c.part not in ("real", "imag", "both"):
-                raise ValueError(f"MatchAt.part must be 'real', 'imag' or 'both', got {c.part!r}")
-            k = float(c.k)
-            if not np.isfinite(k) or k < 0:
-                raise ValueError(f"MatchAt.k must be >= 0, got {c.k!r}")
-            mask = term_mask(data, c.terms, c.columns, c.rows)
-            hit = np.flatnonzero(np.isclose(data.k, k, rtol=1e-12, atol=0))
-            if c.value is None:
-                if hit.size == 0:
-                    raise ValueError(
-                        f"MatchAt(k={k:g}) needs a value: k is not tabulated "
-                        f"(table k = {np.array2string(data.k, separator=', ')})"
-                    )
-                target = data.Q[hit[0]]
-            else:
-                target = np.broadcast_to(np.asarray(c.value, dtype=complex), (n_r, n_c))
-            if hit.size:
-                self._check_duplicate(int(hit[0]), mask, c.part, target)
-            re, im = ap.Q(k)
-            idx = _lin(mask)
-            out = []
-            if c.part in ("real", "both"):
-                self._terms_rows(len(self._blocks) + len(out), idx, self._row("re", k))
-                out.append((re[idx] - ca.DM(target.real.T.ravel()[idx]), 0.0, 0.0,
-                            c.name, True, "extra"))
-            if c.part in ("imag", "both"):
-                self._terms_rows(len(self._blocks) + len(out), idx, self._row("im", k))
-                out.append((im[idx] - ca.DM(target.imag.T.ravel()[idx]), 0.0, 0.0,
-                            c.name, True, "extra"))
-            return out
-        if isinstance(c, FlutterPoint):
-            return self._flutter_point(c, ap)
-        if isinstance(c, SlopeAtZero):
-            mask = term_mask(data, c.terms, c.columns, c.rows)
-            both = mask & self.table.slope_set
-            if both.any():
-                i, j = np.argwhere(both)[0]
-                raise ValueError(
-                    f"SlopeAtZero duplicates the rigid-body slope constraint of the table on "
-                    f"term ({i}, {j}) (Constraints.rigid_body); select other terms or pass "
-                    f"rigid_body=False"
-                )
-            if c.value is None:
-                from ..rigid import low_frequency
-
-                target = low_frequency(data).slope
-            else:
-                target = np.broadcast_to(np.asarray(c.value, dtype=float), (n_r, n_c))
-            idx = _lin(mask)
-            self._terms_rows(len(self._blocks), idx, 2 * data.n_k)
-            return [(ap.slope_at_zero()[idx] - ca.DM(target.T.ravel()[idx]), 0.0, 0.0,
-                     c.name, True, "extra")]
-        if isinstance(c, A2Bound):
-            b = float(c.bound)
-            if not b >= 0:
-                raise ValueError(f"A2Bound.bound must be >= 0, got {c.bound!r}")
-            mask = term_mask(data, c.terms, c.columns, c.rows)
-            return [(ap.A2[_lin(mask)], -b, b, c.name, False, "extra")]
+        """The NLP blocks of one extra constraint: a user's callable (:class:`Custom`), or
+        any constraint that encodes itself as :class:`~msopt.fit.linear.LinearRows`."""
         if isinstance(c, RootBounds):
             return []  # applied as variable bounds
         if isinstance(c, Custom):
-            try:
-                expr = c.func(ap)
-            except Exception as exc:
-                raise ValueError(f"custom constraint {c.name!r} failed: {exc}") from exc
-            if not isinstance(expr, self.sym):
-                try:
-                    expr = self.sym(expr)
-                except Exception:
-                    raise TypeError(
-                        f"custom constraint {c.name!r} must return a CasADi expression, got "
-                        f"{type(expr).__name__}"
-                    ) from None
-            expr = ca.vec(expr)
-            n = expr.shape[0]
-            lb = np.broadcast_to(np.asarray(c.lower, dtype=float), (n,)).copy()
-            ub = np.broadcast_to(np.asarray(c.upper, dtype=float), (n,)).copy()
-            if (lb > ub).any():
-                raise ValueError(
-                    f"custom constraint {c.name!r}: lower bound above upper bound "
-                    f"({lb[lb > ub][0]} > {ub[lb > ub][0]})"
-                )
-            return [(expr, lb, ub, c.name, bool(np.all(lb == ub)), "extra")]
-        raise TypeError(
-            f"extra constraints must be MatchAt, SlopeAtZero, A2Bound, RootBounds, "
-            f"FlutterPoint, PreserveFlutter or Custom, got {type(c).__name__}"
-        )
+            return [self._custom(c, ap)]
+        rows = linear_rows_of(c, self.data, self.table)
+        self.linear.append(rows)
+        return [self._linear_block(rows, ap, parts)]
 
-    def _flutter_point(self, c: FlutterPoint, ap):
-        """``Q~_ss(ik_f) phi = Q_ss(ik_f) phi``: real rows, then imaginary rows."""
-        from ..flutter import QInterpolator
-
-        ca, data = self.ca, self.data
-        n = data.n_s
-        if c.mode.size != n:
-            raise ValueError(f"{c.name}: mode has {c.mode.size} entries, the table has "
-                             f"n_s = {n} structural modes")
-        k = c.k(data.b)
-        phi = c.mode / c.mode[np.argmax(np.abs(c.mode))]  # largest entry 1 (real)
-        t = self.table
-        hit = np.flatnonzero(data.k == k)
-        if hit.size:
-            ell = int(hit[0])
-            re_on = (t.kf_index[:n, :n] == ell) | (t.k0[:n, :n] & (t.k0_index == ell))
-            if re_on.all() and (t.kg_index[:n, :n] == ell).all():
-                raise ValueError(f"{c.name} is at a tabulated k = {k:g} where the table "
-                                 f"constraints already match every structural term")
-        target = QInterpolator(data)(k) @ phi
-        re, im = ap.Q(k)
-        pr, pi = ca.DM(phi.real), ca.DM(phi.imag)
-        rre = ca.mtimes(re[:n, :n], pr) - ca.mtimes(im[:n, :n], pi) - ca.DM(target.real)
-        rim = ca.mtimes(re[:n, :n], pi) + ca.mtimes(im[:n, :n], pr) - ca.DM(target.imag)
-        b0 = len(self._blocks)
-        row_re, row_im = self._row("re", k), self._row("im", k)
-        for i in range(n):
-            for j in range(n):
-                self.con_terms += [(b0, i, i, j, row_re, phi[j].real),
-                                   (b0, i, i, j, row_im, -phi[j].imag),
-                                   (b0 + 1, i, i, j, row_re, phi[j].imag),
-                                   (b0 + 1, i, i, j, row_im, phi[j].real)]
-        return [(rre, 0.0, 0.0, c.name, True, "extra"), (rim, 0.0, 0.0, c.name, True, "extra")]
-
-    def _check_duplicate(self, ell, mask, part, target):
-        t = self.table
-        for kind, name in (("real", "real"), ("imag", "imaginary")):
-            if part not in (kind, "both"):
-                continue
-            if kind == "real":
-                has = (t.kf_index == ell) | ((t.k0 & ~t.a0_set) if t.k0_index == ell else False)
-                table_val = self.data.Q[ell].real
-                tv = np.asarray(target).real
+    def _linear_block(self, rows: LinearRows, ap, parts):
+        """``lower <= sum_e w_e value_e <= upper`` as one block of CasADi rows; the lag-basis
+        entries of its terms recorded for the structured Hessian."""
+        ca = self.ca
+        n_r = self.n_r
+        block = len(self._blocks)
+        expr = self.sym(rows.n_con, 1)
+        for kind, k, ent in rows.groups():
+            if kind == 3:
+                mat = ap.A2
+            elif kind == 4:
+                mat = ap.A1
+            elif kind == 2:
+                mat = ap.slope_at_zero()
             else:
-                has = t.kg_index == ell
-                table_val = self.data.Q[ell].imag
-                tv = np.asarray(target).imag
-            both = mask & has
-            if both.any():
-                i, j = np.argwhere(both)[0]
-                same = np.isclose(tv[i, j], table_val[i, j], rtol=1e-12, atol=0)
-                what = "duplicates" if same else "contradicts"
-                raise ValueError(
-                    f"MatchAt(k={self.data.k[ell]:g}, {part}) {what} the table constraint on "
-                    f"term ({i}, {j}): its {name} part is already matched at that k"
-                    + ("" if same else f" to {table_val[i, j]!r}, not {tv[i, j]!r}")
-                )
+                hit = np.flatnonzero(self.data.k == k)
+                re, im = parts[int(hit[0])] if hit.size else ap.Q(k)
+                mat = re if kind == 0 else im
+                row = self._row("re" if kind == 0 else "im", k)
+            if kind == 2:
+                row = 2 * self.data.n_k
+            con, lin, w = rows.coefficient_matrix(ent, n_r)
+            C = ca.DM.triplet(con.tolist(), lin.tolist(), ca.DM(w), rows.n_con,
+                              n_r * self.n_c)
+            expr = expr + ca.mtimes(C, ca.vec(mat))
+            if kind < 3:  # the lag-basis entries (A2, A1 enter linearly)
+                self.con_terms += [(block, int(c_), int(l_ % n_r), int(l_ // n_r), row,
+                                    float(w_)) for c_, l_, w_ in zip(con, lin, w, strict=True)]
+        eq = bool(np.all(rows.equality))
+        return (expr, rows.lower, rows.upper, rows.name, eq, "extra")
+
+    def _custom(self, c: Custom, ap):
+        ca = self.ca
+        try:
+            expr = c.func(ap)
+        except Exception as exc:
+            raise ValueError(f"custom constraint {c.name!r} failed: {exc}") from exc
+        if not isinstance(expr, self.sym):
+            try:
+                expr = self.sym(expr)
+            except Exception:
+                raise TypeError(
+                    f"custom constraint {c.name!r} must return a CasADi expression, got "
+                    f"{type(expr).__name__}"
+                ) from None
+        expr = ca.vec(expr)
+        n = expr.shape[0]
+        lb = np.broadcast_to(np.asarray(c.lower, dtype=float), (n,)).copy()
+        ub = np.broadcast_to(np.asarray(c.upper, dtype=float), (n,)).copy()
+        if (lb > ub).any():
+            raise ValueError(
+                f"custom constraint {c.name!r}: lower bound above upper bound "
+                f"({lb[lb > ub][0]} > {ub[lb > ub][0]})"
+            )
+        return (expr, lb, ub, c.name, bool(np.all(lb == ub)), "extra")
 
     def solver(self, scale: float, warm: bool = False):
         """The Ipopt solver for the objective divided by ``scale``; ``warm``: the start
@@ -896,7 +813,7 @@ def fit_nlp(
         root_bounds = (rb[0].lower, rb[0].upper)
     lo, hi = root_bounds if root_bounds is not None else default_root_bounds(data, table)
     lo, hi = float(lo), float(hi)
-    settings = replace(settings, min_gap=_gap(settings, extra))
+    settings = replace(settings, min_gap=_gap(settings))
     if free_roots and roots is None and lo < hi < 0:
         R0 = initial_free_roots(data, m, lo, hi, settings.min_gap)
     if free_roots:
@@ -951,9 +868,12 @@ def fit_nlp(
                 ws = fit_als(data, roots=rs, constraints=table, weighting=W,
                              max_cycles=settings.warm_start_cycles, rtol=1e-10)
         at_optimum = False
-        if settings.varpro_max_iter and not extra:
+        if settings.varpro_max_iter:
             ws, at_optimum = _projected(data, table, W, ws, settings.varpro_max_iter,
-                                        (lo, hi, settings.min_gap) if free_roots else None)
+                                        (lo, hi, settings.min_gap) if free_roots else None,
+                                        builder.linear)
+            # a Custom constraint is not in the projection: its point is no optimum
+            at_optimum = at_optimum and builder.structured
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
         ws_viol, ws_extra_v = builder.violations(x0)
         ws_feasible = ws_viol <= feas_tol
@@ -1062,12 +982,30 @@ def fit_nlp(
     )
 
 
-def _projected(data, table, W, ws, max_iter, free=None):
+class _Point(NamedTuple):
+    """A start for Ipopt: the matrices and the total error (the fields of a fit result
+    that :func:`fit_nlp` reads from its warm start)."""
+
+    D: np.ndarray
+    E: np.ndarray
+    R: np.ndarray
+    A0: np.ndarray
+    A1: np.ndarray
+    A2: np.ndarray
+    eps_total: float
+    method: str = "nlp"
+
+
+def _projected(data, table, W, ws, max_iter, free=None, linear=()):
     """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`), over
-    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots; then one ALS
-    cycle (which never raises eps_t); the ALS result where the projection does not
-    improve on it. Also whether the projection stopped before its step cap (the start
-    is then an optimum of the same problem, and Ipopt is started as from one)."""
+    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots, with the
+    ``linear`` extra constraints (:class:`~msopt.fit.linear.LinearRows`) met exactly;
+    without them then one ALS cycle (which never raises eps_t); the ALS result where the
+    projection does not improve on it or cannot start. Also whether the projection
+    stopped before its step cap (the start is then an optimum of the same problem, and
+    Ipopt is started as from one)."""
+    if linear:
+        return _projected_constrained(data, table, W, ws, max_iter, free, linear)
     R = ws.R
     try:
         if free is None:
@@ -1086,6 +1024,58 @@ def _projected(data, table, W, ws, max_iter, free=None):
         warnings.simplefilter("ignore", RuntimeWarning)
         return fit_als(data, roots=R, constraints=table, weighting=W,
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
+
+
+def _projected_constrained(data, table, W, ws, max_iter, free, linear):
+    """:func:`_projected` with linear extra constraints, met exactly at every step.
+
+    Two continuations, the better kept: from the projection's optimum without the
+    extra constraints, and from the ALS point ``ws`` with at most twice the first one's
+    steps (neither leads to the lower optimum on every table: HA145B m = 4 with both
+    flutter points, eps_t 0.2375 against 0.2041; m = 6, 0.1046 against 0.1064). The ALS
+    point, which does not meet them, is returned when neither can start (e.g. more exact
+    constraints on a row than lag states)."""
+    rc = RowConstraints(linear)
+    free_ws, _ = _projected(data, table, W, ws, max_iter, free)
+    a = _constrained_from(data, table, W, free_ws.R, free_ws.E, free, rc, max_iter)
+    cap = max_iter if a is None else min(max_iter, max(2 * a[2], 50))
+    b = _constrained_from(data, table, W, ws.R, ws.E, free, rc, cap)
+    done = [x for x in (a, b) if x is not None]
+    if not done:
+        return ws, False
+    point, stopped, _ = min(done, key=lambda x: x[0].eps_total)
+    return point, stopped
+
+
+def _constrained_from(data, table, W, R, E, free, rc, max_iter, rounds=8):
+    """The constrained projection from (R, E): equalities exact, inequalities by an
+    active set (a violated one is held at its bound and the projection run again from
+    the point reached, at most ``rounds`` times). Returns the point, whether the last
+    run stopped before its cap with every inequality met, and the steps taken; None
+    when it cannot start."""
+    steps_all = 0
+    for _ in range(rounds):
+        try:
+            if free is None:
+                D, E, eps, steps = refine_lags(build_term_system(data, table, W, R), E,
+                                               max_iter=max_iter, constraints=rc)
+            else:
+                D, E, R, eps, steps = refine_lags_and_roots(
+                    data, table, W, R, E, bounds=free[:2], gap=free[2], max_iter=max_iter,
+                    constraints=rc)
+        except ValueError:
+            return None
+        steps_all += steps
+        D, E = _rebalance(D, E)
+        A0, A1, A2, eps = projected_coefficients(data, table, W, R, D, E, rc)
+        vals = rc.values(A0, A1, A2, D, E, R)
+        scale = max(1.0, float(np.abs(data.Q).max()))
+        new = (rc.violation(vals) > 1e-9 * scale) & ~rc.in_force
+        point = _Point(D, E, R, A0, A1, A2, eps)
+        if not new.any():
+            return point, steps < max_iter, steps_all
+        rc = rc.with_active(np.where(new, np.where(vals > rc.upper, 1, -1), rc.active))
+    return point, False, steps_all
 
 
 def _polish(builder, data, table, W, x):

@@ -35,16 +35,18 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
+from ._rowcon import RowConstraints, RowSystem, rows_normal_equations, solve_rows
 from ._terms import TermSystem, build_term_system
 
-__all__ = ["refine_lags", "refine_lags_and_roots"]
+__all__ = ["refine_lags", "refine_lags_and_roots", "projected_coefficients"]
 
 
 class _State(NamedTuple):
     """A point of the projected problem: the reduced basis Psi and its root derivative
     T (None for fixed roots), the least-squares D, the QR factors of each row's matrix
     ``Psi diag(E_j)``, the residuals r and the squared error f; ``PtP``, the products
-    ``Psi^T Psi`` per term, when known (fixed roots: the same at every step)."""
+    ``Psi^T Psi`` per term, when known (fixed roots: the same at every step); ``con``,
+    with extra constraints, the rows they restrict (:class:`_Constrained`)."""
 
     Psi: np.ndarray
     T: np.ndarray | None
@@ -54,6 +56,19 @@ class _State(NamedTuple):
     r: np.ndarray
     f: float
     PtP: np.ndarray | None = None
+    con: _Constrained | None = None
+
+
+class _Constrained(NamedTuple):
+    """The rows with extra constraints at one point: their system
+    (:class:`~msopt.fit._rowcon.RowSystem`) and per group of rows the solution of
+    :func:`~msopt.fit._rowcon.solve_rows`."""
+
+    system: RowSystem
+    solved: list
+
+    def rescaled(self, norm):
+        return _Constrained(self.system, [s.rescaled(norm) for s in self.solved])
 
 
 def _solve_D(b, Psi, E):
@@ -71,7 +86,52 @@ def _solve_D(b, Psi, E):
     return D, Q, Rr, r.reshape(n_r, n_c, L), float(np.sum(r**2))
 
 
+def _solve(b, Psi, E, rs: RowSystem | None):
+    """D for given E, row by row: least squares, and on the rows of ``rs`` the
+    constrained least squares; None when a row's D is undetermined or its constraints
+    cannot be met."""
+    out = _solve_D(b, Psi, E)
+    if out is None or rs is None:
+        return out, None
+    D, Q, Rr, r, f = out
+    solved = []
+    for gs in rs.groups:
+        rows = gs.fixed.rows
+        sol = solve_rows(Psi[rows], b[rows], E, gs)
+        if sol is None:
+            return None, None
+        solved.append(sol)
+        f += sol.f - float(np.sum(r[rows] ** 2))
+        D[rows], r[rows] = sol.x, sol.rd
+    return (D, Q, Rr, r, f), _Constrained(rs, solved)
+
+
 def _normal_equations(s: _State, E):
+    """``J^T J`` and ``J^T r`` of the projected residual: the rows without extra
+    constraints by :func:`_free_normal_equations`, those with them by
+    :func:`~msopt.fit._rowcon.row_normal_equations`."""
+    if s.con is None:
+        return _free_normal_equations(s, E)
+    con = s.con.system.rows
+    free = np.setdiff1d(np.arange(s.D.shape[0]), con)
+    if free.size:
+        sub = _State(s.Psi[free], None if s.T is None else s.T[free], s.D[free], s.Q[free],
+                     s.R[free], s.r[free], 0.0, None if s.PtP is None else s.PtP[free])
+        JtJ, g = _free_normal_equations(sub, E)
+    else:
+        n = E.size + (0 if s.T is None else E.shape[0])
+        JtJ, g = np.zeros((n, n)), np.zeros(n)
+    for gs, sol in zip(s.con.system.groups, s.con.solved, strict=True):
+        rows = gs.fixed.rows
+        J1, g1 = rows_normal_equations(
+            s.Psi[rows], None if s.T is None else s.T[rows], E, sol, gs,
+            None if s.PtP is None else s.PtP[rows])
+        JtJ = JtJ + J1
+        g = g + g1
+    return JtJ, g
+
+
+def _free_normal_equations(s: _State, E):
     """``J^T J`` and ``J^T r`` of the projected residual, J the full Jacobian of Golub and
     Pereyra.
 
@@ -246,7 +306,8 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
         # rows of E to unit norm, D and R rescaled: the same products, Q and residuals
         norm = np.linalg.norm(E_new, axis=1)
         E = E_new / norm[:, None]
-        cur = new._replace(D=new.D * norm, R=new.R / norm[None, None, :])
+        cur = new._replace(D=new.D * norm, R=new.R / norm[None, None, :],
+                           con=None if new.con is None else new.con.rescaled(norm))
         steps += 1
         if gain < rtol:
             break
@@ -254,7 +315,8 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
 
 
 def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
-                rtol: float = 1e-10) -> tuple[np.ndarray, np.ndarray, float, int]:
+                rtol: float = 1e-10, constraints: RowConstraints | None = None
+                ) -> tuple[np.ndarray, np.ndarray, float, int]:
     """Lower the total error of Eq. 30 over E with D eliminated (fixed roots).
 
     Parameters
@@ -267,6 +329,9 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
         Cap on Levenberg-Marquardt steps.
     rtol : float
         Stop when a step lowers the squared error by less than ``rtol`` (relative).
+    constraints : RowConstraints, optional
+        Linear extra constraints (:mod:`msopt.fit._rowcon`), met exactly at every step:
+        eliminated row by row with D.
 
     Returns
     -------
@@ -281,17 +346,19 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
     """
     b, Psi = system.b, system.Psi
     PtP = Psi.swapaxes(2, 3) @ Psi  # the same at every step
+    rows = constraints.system(system) if constraints is not None and constraints.n else None
 
     def evaluate(u, E):
-        out = _solve_D(b, Psi, E)
-        return None if out is None else _State(Psi, None, *out, PtP=PtP)
+        out, con = _solve(b, Psi, E, rows)
+        return None if out is None else _State(Psi, None, *out, PtP=PtP, con=con)
 
     cur, E, _, steps = _levenberg_marquardt(evaluate, np.array(E, dtype=float), None, None,
                                             max_iter, rtol)
     return cur.D, E, float(np.sqrt(cur.f)), steps
 
 
-def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rtol=1e-10):
+def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rtol=1e-10,
+                          constraints: RowConstraints | None = None):
     """Lower the total error of Eq. 30 over E and the roots, D eliminated.
 
     The projected problem of :func:`refine_lags` with the roots as further unknowns,
@@ -314,7 +381,7 @@ def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rt
         ``(lo, hi)`` of the roots, ``lo < hi < 0``.
     gap : float
         Minimum relative separation ``r_{p+1} <= (1 + gap) r_p``.
-    max_iter, rtol
+    max_iter, rtol, constraints
         As for :func:`refine_lags`.
 
     Returns
@@ -343,11 +410,30 @@ def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rt
                          f"bounds [{lo:g}, {hi:g}] with relative gap {gap:g}")
     rs = _RootSet(R.size, lo, hi, float(gap))
 
+    use = constraints if constraints is not None and constraints.n else None
+
     def evaluate(u, E):
         roots = rs.roots(u)
         sysR = build_term_system(data, table, W, roots, derivative=True)
-        out = _solve_D(sysR.b, sysR.Psi, E)
-        return None if out is None else _State(sysR.Psi, sysR.dPsi * roots, *out)
+        out, con = _solve(sysR.b, sysR.Psi, E, None if use is None else use.system(sysR))
+        return None if out is None else _State(sysR.Psi, sysR.dPsi * roots, *out, con=con)
 
     cur, E, u, steps = _levenberg_marquardt(evaluate, E, np.log(-R), rs, max_iter, rtol)
     return cur.D, E, rs.roots(u), float(np.sqrt(cur.f)), steps
+
+
+def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints | None = None):
+    """The coefficients ``(A0, A1, A2)`` (each (n_rows, n_cols)) that go with D, E and R:
+    the term-by-term least squares under the table constraints (Eq. 21-23), and on the
+    rows with extra constraints the moves of the free coefficients that meet them
+    (:meth:`~msopt.fit._rowcon.RowSystem.deltas`); the total error eps_t of the point."""
+    ts = build_term_system(data, table, W, R)
+    v = D[:, None, :] * E.T[None, :, :]
+    a = ts.coefficients(v)
+    f = float(np.sum(ts.residual(v) ** 2))
+    if constraints is not None and constraints.n:
+        rs = constraints.system(ts)
+        for i, delta in rs.deltas(ts, D, E).items():
+            a[i] += np.einsum("jab,jb->ja", ts.N[i], delta)
+            f += float(np.einsum("ja,jab,jb->", delta, ts.Gz[i], delta))
+    return a[..., 0], a[..., 1], a[..., 2], float(np.sqrt(f))

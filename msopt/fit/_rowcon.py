@@ -1,0 +1,417 @@
+"""Linear extra constraints eliminated row by row, for the variable projection.
+
+Every scalar constraint of :class:`~msopt.fit.linear.LinearRows` restricts one row i of
+Q~, linearly in that row's coefficients and lag coefficients. For fixed roots and E
+the row's unknowns are ``D_i`` and, on terms whose table constraints leave some of
+``(A0, A1, A2)`` free, the moves ``delta_ij`` of those coefficients from their
+least-squares values (:class:`~msopt.fit._terms.TermSystem`: ``a = alpha + Gamma v + N
+delta`` adds ``delta^T Gz delta`` to the squared error). A constraint c of row i reads
+
+.. math::
+
+    \\sum_j w_{cj}(R)^T (D_i \\circ E_j) + \\sum_j \\beta_{cj}^T \\delta_{ij} = t_c ,
+    \\qquad w_{cj} = \\sum_e w_e (\\Gamma_{ij}^T z_e + \\phi_e(R)),\\;
+    \\beta_{cj} = \\sum_e w_e N_{ij}^T z_e .
+
+The deltas are eliminated exactly: with ``S = sum_j beta_j Gz_j^+ beta_j^T = V diag(sigma)
+V^T``, the directions with ``sigma > 0`` cost ``y^T S^+ y`` for a violation y of the
+D-part (extra least-squares rows, "soft"), the others must hold exactly with D alone
+("hard"). Each row's problem is then an equality-constrained linear least-squares
+problem in ``D_i`` whose matrices depend on E and R, and the projected error of Eq. 30
+stays a smooth function of E and R (:mod:`msopt.fit.varpro`). Rows with the same
+numbers of constraints and hard directions are solved together, as stacked arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .linear import basis_rows
+
+__all__ = ["RowConstraints", "RowSystem", "solve_rows", "rows_normal_equations"]
+
+# a direction of S counts as exact ("hard") when its softness, relative to the row's
+# data weights and the constraint's own weights, is below this (dimensionless)
+_HARD = 1e-12
+
+
+def _cat(rows, field, dtype=float):
+    return (np.concatenate([np.asarray(getattr(r, field)) for r in rows]).astype(dtype)
+            if rows else np.zeros(0, dtype=dtype))
+
+
+class RowConstraints:
+    """The linear extra constraints of one fit, merged, with the inequalities held at a
+    bound (the active set) as equalities.
+
+    Built for one table, table constraints and weights: the root-independent parts are
+    computed at the first :meth:`system` call and kept.
+
+    Parameters
+    ----------
+    rows : sequence of LinearRows
+    active : ndarray of int, optional
+        Per constraint: 0 not in force (an inequality off its bounds), -1 held at its
+        lower bound, +1 at its upper bound; equalities are always in force.
+    """
+
+    def __init__(self, rows, active=None):
+        rows = list(rows)
+        self.rows = rows
+        off = np.cumsum([0] + [r.n_con for r in rows])
+        self.n = int(off[-1])
+        self.row = _cat(rows, "row", np.int64)
+        self.lower, self.upper = _cat(rows, "lower"), _cat(rows, "upper")
+        self.con = (np.concatenate([r.con + o for r, o in zip(rows, off[:-1], strict=True)])
+                    if rows else np.zeros(0, dtype=np.int64))
+        self.col = _cat(rows, "col", np.int64)
+        self.kind = _cat(rows, "kind", np.int64)
+        self.k = _cat(rows, "k")
+        self.weight = _cat(rows, "weight")
+        self.equality = self.lower == self.upper
+        act = np.zeros(self.n, dtype=np.int64) if active is None else np.asarray(active)
+        self.active = np.where(self.equality, 0, act).astype(np.int64)
+        self._groups = None
+
+    @property
+    def in_force(self) -> np.ndarray:
+        """Constraints held as equalities (equalities and active inequalities)."""
+        return self.equality | (self.active != 0)
+
+    @property
+    def target(self) -> np.ndarray:
+        """The value each constraint in force is held at."""
+        return np.where(self.active > 0, self.upper, self.lower)
+
+    def with_active(self, active) -> RowConstraints:
+        """The same constraints with another active set."""
+        return RowConstraints(self.rows, active)
+
+    def values(self, A0, A1, A2, D, E, R) -> np.ndarray:
+        """All constrained values at the given matrices."""
+        return (np.concatenate([r.values(A0, A1, A2, D, E, R) for r in self.rows])
+                if self.rows else np.zeros(0))
+
+    def violation(self, values) -> np.ndarray:
+        """Amount outside the bounds, per constraint."""
+        return np.maximum(np.maximum(self.lower - values, values - self.upper), 0.0)
+
+    def system(self, ts) -> RowSystem:
+        """The constrained rows' matrices at the roots of a term system ``ts`` (with
+        their root derivatives when ``ts`` has them)."""
+        if self._groups is None:
+            self._groups = self._prepare(ts)
+        return RowSystem([_GroupSystem.build(self, g, ts) for g in self._groups])
+
+    def _prepare(self, ts):
+        """Root-independent parts per constrained row (beta, the constants, the soft and
+        hard directions of S), stacked in groups of rows of equal counts."""
+        force = np.flatnonzero(self.in_force)
+        z, _ = basis_rows(self.kind, self.k, ts.roots)
+        n_c = ts.alpha.shape[1]
+        per_row = []
+        for i in np.unique(self.row[force]):
+            cons = force[self.row[force] == i]
+            loc = np.full(self.n, -1)
+            loc[cons] = np.arange(cons.size)
+            ent = np.flatnonzero(loc[self.con] >= 0)
+            ci, j = loc[self.con[ent]], self.col[ent]
+            wz = self.weight[ent, None] * z[ent]  # (n_ent, 3)
+            beta = np.zeros((cons.size, n_c, 3))
+            const = np.zeros(cons.size)
+            np.add.at(beta, (ci, j), np.einsum("eap,ea->ep", ts.N[i, j], wz))
+            np.add.at(const, ci, np.einsum("ea,ea->e", ts.alpha[i, j], wz))
+            Gp = np.linalg.pinv(ts.Gz[i], hermitian=True)  # (n_c, 3, 3)
+            S = np.einsum("cja,jab,djb->cd", beta, Gp, beta)
+            sig, V = np.linalg.eigh(0.5 * (S + S.T))  # ascending: the hard ones first
+            wdata = float(np.sqrt(np.mean(ts.Psi[i] ** 2)))
+            wcon = max(float(np.abs(self.weight[ent]).max()), 1e-300)
+            n_h = int(np.sum(sig * (wdata / wcon) ** 2 <= _HARD))
+            per_row.append((int(i), cons, ent, ci, beta, const, Gp, V, sig, n_h))
+        groups = {}
+        for item in per_row:
+            groups.setdefault((item[1].size, item[9]), []).append(item)
+        out = []
+        for (_, n_h), items in groups.items():
+            g_idx = np.concatenate([np.full(it[2].size, a) for a, it in enumerate(items)])
+            out.append(_Group(
+                rows=np.array([it[0] for it in items]), n_h=n_h,
+                cons=np.stack([it[1] for it in items]),
+                ent=np.concatenate([it[2] for it in items]), gi=g_idx,
+                ci=np.concatenate([it[3] for it in items]),
+                beta=np.stack([it[4] for it in items]), const=np.stack([it[5] for it in items]),
+                Gp=np.stack([it[6] for it in items]), V=np.stack([it[7] for it in items]),
+                sig=np.stack([it[8] for it in items])))
+        return out
+
+
+@dataclass
+class _Group:
+    """Root-independent data of rows with equal numbers of constraints (``n_i``) and
+    hard directions (``n_h``), stacked over the g rows."""
+
+    rows: np.ndarray  # (g,)
+    n_h: int
+    cons: np.ndarray  # (g, n_i) global constraint indices
+    ent: np.ndarray  # entries of these rows' constraints
+    gi: np.ndarray  # their row in the group
+    ci: np.ndarray  # their constraint within the row
+    beta: np.ndarray  # (g, n_i, n_c, 3)
+    const: np.ndarray  # (g, n_i)
+    Gp: np.ndarray  # (g, n_c, 3, 3)
+    V: np.ndarray  # (g, n_i, n_i)
+    sig: np.ndarray  # (g, n_i)
+    scatter: np.ndarray | None = None  # (g n_i n_c, n_ent): entries -> (row, con, col)
+
+
+@dataclass
+class _GroupSystem:
+    """A group of constrained rows at one set of roots: the soft rows ``Ws``
+    (g, n_soft, n_cols, m), scaled by ``1/sqrt(sigma)``, with targets ``ts``; the hard
+    rows ``Wh`` (g, n_hard, n_cols, m) with targets ``th``; their derivatives ``dWs``,
+    ``dWh`` by ``u_p = log(-r_p)`` (column p depends on root p only; None for fixed
+    roots); ``W`` and ``t`` unrotated."""
+
+    fixed: _Group
+    W: np.ndarray
+    t: np.ndarray
+    Ws: np.ndarray
+    ts: np.ndarray
+    Wh: np.ndarray
+    th: np.ndarray
+    dWs: np.ndarray | None
+    dWh: np.ndarray | None
+
+    @classmethod
+    def build(cls, rc: RowConstraints, fx: _Group, ts) -> _GroupSystem:
+        R = ts.roots
+        deriv = ts.dPsi is not None
+        ent, gi, ci = fx.ent, fx.gi, fx.ci
+        i, j = fx.rows[gi], rc.col[ent]
+        we = rc.weight[ent][:, None]
+        if deriv:
+            z, phi, dphi = basis_rows(rc.kind[ent], rc.k[ent], R, derivative=True)
+        else:
+            z, phi = basis_rows(rc.kind[ent], rc.k[ent], R)
+        g, n_i = fx.cons.shape
+        n_c, m = ts.alpha.shape[1], R.size
+        if fx.scatter is None:  # the incidence of entries on (row, constraint, column)
+            fx.scatter = np.zeros((g * n_i * n_c, ent.size))
+            fx.scatter[(gi * n_i + ci) * n_c + j, np.arange(ent.size)] = 1.0
+        Gz = np.einsum("eap,ea->ep", ts.Gamma[i, j], z)
+        W = (fx.scatter @ (we * (Gz + phi))).reshape(g, n_i, n_c, m)
+        t = rc.target[fx.cons] - fx.const
+        n_h = fx.n_h
+        scale = 1.0 / np.sqrt(fx.sig[:, n_h:])
+
+        def rotate(X):
+            Xr = np.einsum("gcd,gcjp->gdjp", fx.V, X)
+            return Xr[:, n_h:] * scale[:, :, None, None], Xr[:, :n_h]
+
+        Ws, Wh = rotate(W)
+        tr = np.einsum("gcd,gc->gd", fx.V, t)
+        dWs = dWh = None
+        if deriv:
+            dGz = np.einsum("eap,ea->ep", ts.dGamma[i, j], z)
+            dW = (fx.scatter @ (we * (dGz + dphi))).reshape(g, n_i, n_c, m)
+            dWs, dWh = rotate(dW * R)  # d / du_p = r_p d / dr_p
+        return cls(fixed=fx, W=W, t=t, Ws=Ws, ts=tr[:, n_h:] * scale, Wh=Wh, th=tr[:, :n_h],
+                   dWs=dWs, dWh=dWh)
+
+    def deltas(self, ts, D, E) -> np.ndarray:
+        """The moves ``delta_ij`` (g, n_cols, 3) of the free coefficients that, with D,
+        meet the soft directions of the rows' constraints (least squares in ``Gz``)."""
+        fx = self.fixed
+        v = D[fx.rows][:, None, :] * E.T[None]  # (g, n_c, m)
+        y = self.t - np.einsum("gcjp,gjp->gc", self.W, v)
+        Vs, ss = fx.V[:, :, fx.n_h:], fx.sig[:, fx.n_h:]
+        zc = np.einsum("gcd,gd->gc", Vs, np.einsum("gcd,gc->gd", Vs, y) / ss)
+        return np.einsum("gjab,gcjb,gc->gja", fx.Gp, fx.beta, zc)
+
+
+class RowSystem:
+    """The constrained rows at one set of roots, in groups (:class:`_GroupSystem`)."""
+
+    def __init__(self, groups):
+        self.groups = groups
+
+    @property
+    def rows(self) -> np.ndarray:
+        """All constrained rows."""
+        return (np.concatenate([g.fixed.rows for g in self.groups]) if self.groups
+                else np.zeros(0, dtype=np.int64))
+
+    def deltas(self, ts, D, E) -> dict:
+        """Per constrained row i its ``delta`` (n_cols, 3), see :meth:`_GroupSystem.deltas`."""
+        out = {}
+        for gs in self.groups:
+            for a, i in enumerate(gs.fixed.rows):
+                out[int(i)] = gs.deltas(ts, D, E)[a]
+        return out
+
+
+@dataclass
+class RowSolution:
+    """The constrained least squares of a group of rows at one E (stacked over g):
+    D rows ``x`` (g, m), multipliers ``lam`` (g, n_h), data residuals ``rd`` (g, n_c, L),
+    soft residuals ``rs`` (g, n_s), Gram matrices ``G = M^T M`` (g, m, m), soft and hard
+    row matrices ``Ms`` (g, n_s, m), ``Ch`` (g, n_h, m)."""
+
+    x: np.ndarray
+    lam: np.ndarray
+    rd: np.ndarray
+    rs: np.ndarray
+    G: np.ndarray
+    Ms: np.ndarray
+    Ch: np.ndarray
+
+    @property
+    def f(self) -> float:
+        return float(np.sum(self.rd**2) + np.sum(self.rs**2))
+
+    def rescaled(self, norm: np.ndarray) -> RowSolution:
+        """The same solution after E's rows are divided by ``norm`` (D's columns
+        multiplied): the residuals and multipliers are unchanged."""
+        return RowSolution(x=self.x * norm, lam=self.lam, rd=self.rd, rs=self.rs,
+                           G=self.G / np.outer(norm, norm), Ms=self.Ms / norm,
+                           Ch=self.Ch / norm)
+
+
+def solve_rows(Psi, b, E, gs: _GroupSystem) -> RowSolution | None:
+    """For the rows of group ``gs`` (their ``Psi`` (g, n_c, L, m) and ``b`` (g, n_c, L)),
+    ``min ||b - M x||^2`` with ``M = [Psi_ij diag(E_j)]_j`` stacked over j plus the soft
+    rows ``Ms[k, p] = sum_j Ws[k, j, p] E_pj``, subject to ``Ch x = th``,
+    ``Ch[k, p] = sum_j Wh[k, j, p] E_pj``; KKT ``M^T M x + Ch^T lam = M^T b``. None when
+    the hard constraints cannot be met (more than m, or dependent) or leave a row's D
+    undetermined."""
+    g, n_c, L, m = Psi.shape
+    Md = (Psi * E.T[None, :, None, :]).reshape(g, n_c * L, m)
+    Ms = np.einsum("gkjp,pj->gkp", gs.Ws, E)
+    M = np.concatenate([Md, Ms], axis=1)
+    bb = np.concatenate([b.reshape(g, n_c * L), gs.ts], axis=1)
+    n_h = gs.th.shape[1]
+    if n_h > m:
+        return None
+    Ch = np.einsum("gkjp,pj->gkp", gs.Wh, E)
+    if n_h:
+        Qc, Rc = np.linalg.qr(Ch.transpose(0, 2, 1), mode="complete")  # (g,m,m), (g,m,n_h)
+        Rc = Rc[:, :n_h]
+        dc = np.abs(np.diagonal(Rc, axis1=1, axis2=2))
+        if not np.all(np.isfinite(dc)) or (dc.min(axis=1) <= 1e-12 * dc.max(axis=1)).any():
+            return None
+        y = np.linalg.solve(Rc.transpose(0, 2, 1), gs.th[..., None])[..., 0]
+        xp = np.einsum("gpk,gk->gp", Qc[:, :, :n_h], y)
+        Z = Qc[:, :, n_h:]
+    else:
+        xp = np.zeros((g, m))
+        Z = np.broadcast_to(np.eye(m), (g, m, m))
+    x = xp
+    if Z.shape[2]:
+        MZ = M @ Z
+        q, rr = np.linalg.qr(MZ)
+        d = np.abs(np.diagonal(rr, axis1=1, axis2=2))
+        big = np.abs(M).max(axis=(1, 2))
+        if not np.all(np.isfinite(d)) or (d.min(axis=1) <= 1e-13 * big).any():
+            return None
+        rhs = np.einsum("glk,gl->gk", q, bb - np.einsum("glp,gp->gl", M, xp))
+        w = np.linalg.solve(rr, rhs[..., None])[..., 0]
+        x = xp + np.einsum("gpk,gk->gp", Z, w)
+    r = bb - np.einsum("glp,gp->gl", M, x)
+    lam = np.zeros((g, n_h))
+    if n_h:
+        Mtr = np.einsum("glp,gl->gp", M, r)
+        lam = np.linalg.solve(Rc, np.einsum("gpk,gp->gk", Qc[:, :, :n_h], Mtr)[..., None])[..., 0]
+    G = M.transpose(0, 2, 1) @ M
+    return RowSolution(x=x, lam=lam, rd=r[:, : n_c * L].reshape(g, n_c, L),
+                       rs=r[:, n_c * L:], G=G, Ms=Ms, Ch=Ch)
+
+
+def _extra_rows(Wk, dWk, wr, E, D, n_e, n):
+    """For rows ``sum_j Wk[g, k, j, p] E_pj`` of the unknown D: the derivative of their
+    value at D, ``U`` (g, n_k, n), and ``(dM)^T wr`` (g, m, n), by E (p-major) and u."""
+    g, nk, n_c, m = Wk.shape
+    ar = np.arange(m)
+    ie = ar[:, None] * n_c + np.arange(n_c)[None, :]
+    U = np.zeros((g, nk, n))
+    U[:, :, :n_e] = (Wk.transpose(0, 1, 3, 2) * D[:, None, :, None]).reshape(g, nk, n_e)
+    Sk = np.zeros((g, m, n))
+    Sk[:, ar[:, None], ie] = np.einsum("gkjp,gk->gpj", Wk, wr)
+    if dWk is not None:
+        U[:, :, n_e:] = np.einsum("gkjq,qj,gq->gkq", dWk, E, D)
+        Sk[:, ar, n_e + ar] = np.einsum("gkjq,qj,gk->gq", dWk, E, wr)
+    return U, Sk
+
+
+def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, PtP=None):
+    """``J^T J`` and ``J^T r`` of a group of constrained rows' residuals (summed over the
+    rows), as a function of E (p-major, ``p * n_cols + j``) and, when ``T`` (the
+    derivative of ``Psi`` by each column's own ``u_p``) is given, the root parameters;
+    J the exact Jacobian of the projected residual.
+
+    With ``U = (dM) x`` (the residual's derivative at fixed x), ``P = M^T U``,
+    ``S = (dM)^T r``, ``Y = (dC)^T lam`` and ``Uh = (dC) x``, the derivative of the
+    solution solves the differentiated KKT system
+    ``[[G, C^T], [C, 0]] [dx; dlam] = [S - P - Y; -Uh]``; then ``J = -U - M dx``,
+    ``J^T J = U^T U + P^T dx + dx^T P + dx^T G dx`` and ``J^T r = -U^T r + Uh^T lam``.
+    """
+    g, n_c, L, m = Psi.shape
+    n_e = m * n_c
+    n_u = 0 if T is None else m
+    n = n_e + n_u
+    D, rd = sol.x, sol.rd
+    if PtP is None:
+        PtP = np.einsum("gjlp,gjlq->gjpq", Psi, Psi)
+    Pr = np.einsum("gjlp,gjl->gjp", Psi, rd)  # (g, n_c, m)
+    ar = np.arange(m)
+    jj = np.arange(n_c)
+    ie = ar[:, None] * n_c + jj[None, :]
+    # U^T U summed over the rows: E-E block diagonal in j, E-u, u-u
+    UtU = np.zeros((n, n))
+    ee = np.zeros((m, n_c, m, n_c))
+    ee[:, jj, :, jj] = np.einsum("gp,gq,gjpq->jpq", D, D, PtP)
+    UtU[:n_e, :n_e] = ee.reshape(n_e, n_e)
+    P = np.zeros((g, m, n))  # M^T U per row
+    P[:, :, :n_e] = np.einsum("qj,gjqp,gp->gqpj", E, PtP, D).reshape(g, m, n_e)
+    S = np.zeros((g, m, n))
+    S[:, ar[:, None], ie] = Pr.transpose(0, 2, 1)
+    Utr = np.zeros(n)
+    Utr[:n_e] = np.einsum("gp,gjp->pj", D, Pr).ravel()
+    if n_u:
+        PtT = np.einsum("gjlp,gjlq->gjpq", Psi, T)
+        TtT = np.einsum("gjlp,gjlq->gjpq", T, T)
+        Tr = np.einsum("gjlq,gjl->gjq", T, rd)
+        Eu = np.einsum("gp,gq,qj,gjpq->pjq", D, D, E, PtT).reshape(n_e, m)
+        UtU[:n_e, n_e:] = Eu
+        UtU[n_e:, :n_e] = Eu.T
+        UtU[n_e:, n_e:] = np.einsum("gq,gr,qj,rj,gjqr->qr", D, D, E, E, TtT)
+        P[:, :, n_e:] = np.einsum("pj,gjpq,qj,gq->gpq", E, PtT, E, D)
+        S[:, ar, n_e + ar] = np.einsum("qj,gjq->gq", E, Tr)
+        Utr[n_e:] = np.einsum("qj,gq,gjq->q", E, D, Tr)
+    if gs.Ws.shape[1]:
+        Us, Ss = _extra_rows(gs.Ws, gs.dWs if n_u else None, sol.rs, E, D, n_e, n)
+        Uf = Us.reshape(-1, n)
+        UtU += Uf.T @ Uf
+        P += sol.Ms.transpose(0, 2, 1) @ Us
+        S += Ss
+        Utr += np.einsum("gkn,gk->n", Us, sol.rs)
+    G = sol.G
+    rhs = S - P
+    grad = -Utr
+    n_h = gs.Wh.shape[1]
+    if n_h:
+        Uh, Y = _extra_rows(gs.Wh, gs.dWh if n_u else None, sol.lam, E, D, n_e, n)
+        K = np.zeros((g, m + n_h, m + n_h))
+        K[:, :m, :m] = G
+        K[:, :m, m:] = sol.Ch.transpose(0, 2, 1)
+        K[:, m:, :m] = sol.Ch
+        dx = np.linalg.solve(K, np.concatenate([rhs - Y, -Uh], axis=1))[:, :m]
+        grad = grad + np.einsum("gkn,gk->n", Uh, sol.lam)
+    else:
+        dx = np.linalg.solve(G, rhs)
+    # sum over the rows of P^T dx + dx^T P + dx^T G dx, as products over (row, p)
+    Pf, dxf, Gdx = P.reshape(-1, n), dx.reshape(-1, n), (G @ dx).reshape(-1, n)
+    PtD = Pf.T @ dxf
+    JtJ = UtU + PtD + PtD.T + dxf.T @ Gdx
+    return 0.5 * (JtJ + JtJ.T), grad
