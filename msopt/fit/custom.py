@@ -164,6 +164,19 @@ def linear_rows_of(c, data: AeroData, table) -> LinearRows:
     or a user's own type with a ``linear_rows(data, table)`` method), checked against the
     table's size.
 
+    Parameters
+    ----------
+    c : object
+        The constraint.
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        Its resolved table constraints (some constraint types check against them).
+
+    Returns
+    -------
+    LinearRows
+
     Raises
     ------
     TypeError

@@ -162,6 +162,24 @@ def basis_rows(kind, k, roots, derivative: bool = False):
     ``z = (0, k, 0)``, ``phi_p = -k r_p / (k^2 + r_p^2)`` (Eq. 20); ``slope``:
     ``z = (0, 1, 0)``, ``phi_p = -1 / r_p``; ``a2``: ``z = (0, 0, 1)``, ``phi = 0``;
     ``a1``: ``z = (0, 1, 0)``, ``phi = 0``.
+
+    Parameters
+    ----------
+    kind : array_like of int, shape (n,)
+        Indices into :data:`KINDS`.
+    k : array_like, shape (n,)
+        Reduced frequencies (used by ``re`` and ``im``).
+    roots : array_like, shape (m,)
+        The roots.
+    derivative : bool
+        Also return ``d phi / d r_p``.
+
+    Returns
+    -------
+    z : ndarray, shape (n, 3)
+    phi : ndarray, shape (n, m)
+    dphi : ndarray, shape (n, m)
+        Only with ``derivative``.
     """
     kind = np.asarray(kind, dtype=np.int64).ravel()
     k = np.asarray(k, dtype=float).ravel()

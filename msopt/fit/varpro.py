@@ -426,7 +426,24 @@ def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints 
     """The coefficients ``(A0, A1, A2)`` (each (n_rows, n_cols)) that go with D, E and R:
     the term-by-term least squares under the table constraints (Eq. 21-23), and on the
     rows with extra constraints the moves of the free coefficients that meet them
-    (:meth:`~msopt.fit._rowcon.RowSystem.deltas`); the total error eps_t of the point."""
+    (:meth:`~msopt.fit._rowcon.RowSystem.deltas`); the total error eps_t of the point.
+
+    Parameters
+    ----------
+    data, table, W
+        The table, its resolved constraints and the weights.
+    R : ndarray, shape (m,)
+        The roots.
+    D : ndarray, shape (n_rows, m)
+    E : ndarray, shape (m, n_cols)
+    constraints : RowConstraints, optional
+        Linear extra constraints that D, E and R meet (as returned by the projection).
+
+    Returns
+    -------
+    A0, A1, A2 : ndarray, shape (n_rows, n_cols)
+    eps : float
+    """
     ts = build_term_system(data, table, W, R)
     v = D[:, None, :] * E.T[None, :, :]
     a = ts.coefficients(v)
