@@ -23,7 +23,7 @@ def test_recovers_an_exact_model_from_a_perturbed_E():
     rng = np.random.default_rng(1)
     E0 = M["E"] * (1 + 0.3 * rng.normal(size=M["E"].shape))
     start = sysR.eps_total(lag_products(M["D"], E0))
-    D, E, eps, steps = refine_lags(sysR, E0)
+    D, E, _, eps, steps, _ = refine_lags(sysR, E0)
     assert start > 1e-2 and eps < 1e-9 and steps > 0
     assert eps == pytest.approx(sysR.eps_total(lag_products(D, E)), abs=1e-12)
     np.testing.assert_allclose(lag_products(D, E), lag_products(M["D"], M["E"]), atol=1e-8)
@@ -37,7 +37,7 @@ def test_reaches_the_fixed_root_optimum_that_als_crawls_to():
     R = -5.0 / (1.5 * (1 + 1e-9)) ** np.arange(12)
     ws = fit_als(p.aero, roots=R, constraints=p.constraints, max_cycles=300, rtol=1e-10)
     table, W, _ = prepare(p.aero, p.constraints, "normalized")
-    D, E, eps, _ = refine_lags(build_term_system(p.aero, table, W, ws.R), ws.E)
+    D, E, _, eps, _, _ = refine_lags(build_term_system(p.aero, table, W, ws.R), ws.E)
     assert ws.eps_total > 0.052 and eps == pytest.approx(0.038328, abs=2e-6)
     plain = fit_nlp(p.aero, roots=R, constraints=p.constraints,
                     settings=NLPSettings(varpro_max_iter=0))  # no projection
@@ -86,7 +86,7 @@ def test_recovers_an_exact_model_from_perturbed_roots_and_E():
     rng = np.random.default_rng(2)
     E0 = M["E"] * (1 + 0.3 * rng.normal(size=M["E"].shape))
     R0 = M["R"] * np.array([1.25, 0.85, 1.2])
-    D, E, R, eps, steps = refine_lags_and_roots(d, table, W, R0, E0, bounds=(-4.0, -0.01),
+    D, E, R, eps, steps, _ = refine_lags_and_roots(d, table, W, R0, E0, bounds=(-4.0, -0.01),
                                                 gap=0.2, max_iter=500)
     assert eps < 1e-9 and steps > 0
     np.testing.assert_allclose(R, M["R"], rtol=1e-8)
@@ -96,17 +96,17 @@ def test_recovers_an_exact_model_from_perturbed_roots_and_E():
 
 
 def test_root_derivative_of_the_reduced_system_matches_finite_differences():
-    """dPsi / dr of the reduced term system (rigid-body slope constraints included) against
-    central differences; b does not depend on the roots."""
+    """dPsi / du (u = log(-r)) of the reduced term system (rigid-body slope constraints
+    included) against central differences; b does not depend on the roots."""
     p = problems.load("transport")
     table, W, _ = prepare(p.aero, p.constraints, "normalized")
     assert table.slope_set.any()
     R = -np.geomspace(0.05, 1.5, 5)
     s = build_term_system(p.aero, table, W, R, derivative=True)
     h = 1e-6
-    up = build_term_system(p.aero, table, W, R * (1 + h))
-    dn = build_term_system(p.aero, table, W, R * (1 - h))
-    fd = (up.Psi - dn.Psi) / (2 * h * R)
+    up = build_term_system(p.aero, table, W, R * np.exp(h))
+    dn = build_term_system(p.aero, table, W, R * np.exp(-h))
+    fd = (up.Psi - dn.Psi) / (2 * h)
     assert np.abs(fd - s.dPsi).max() <= 1e-8 * np.abs(s.dPsi).max()
     np.testing.assert_array_equal(up.b, s.b)
 
@@ -141,10 +141,11 @@ def test_free_root_projection_on_the_fighter_ends_on_the_gap_chain_at_the_joint_
     lo, hi = default_root_bounds(p.aero, table)
     R0 = initial_free_roots(p.aero, 12, lo, hi, 0.5)
     ws = fit_als(p.aero, roots=R0, constraints=table, weighting=W, max_cycles=300, rtol=1e-10)
-    D, E, R, eps, _ = refine_lags_and_roots(p.aero, table, W, ws.R, ws.E, bounds=(lo, hi),
+    D, E, R, eps, _, _ = refine_lags_and_roots(p.aero, table, W, ws.R, ws.E, bounds=(lo, hi),
                                             gap=0.5, max_iter=400)
     assert ws.eps_total > 0.05 and eps == pytest.approx(0.038328, abs=2e-6)
-    np.testing.assert_allclose(R, -5.0 / 1.5 ** np.arange(11, -1, -1), rtol=1e-9)
+    # on the chain to the active-set tolerance (1e-9 in log(-r) per gap, 11 gaps)
+    np.testing.assert_allclose(R, -5.0 / 1.5 ** np.arange(11, -1, -1), rtol=1.1e-8)
 
 
 @pytest.mark.parametrize("kw, message", [

@@ -99,17 +99,18 @@ class RowConstraints:
         return np.maximum(np.maximum(self.lower - values, values - self.upper), 0.0)
 
     def system(self, ts) -> RowSystem:
-        """The constrained rows' matrices at the roots of a term system ``ts`` (with
-        their root derivatives when ``ts`` has them)."""
+        """Every row's matrices at the roots of a term system ``ts`` (with their root
+        derivatives when ``ts`` has them): the constrained rows in groups, the others
+        in one group without constraints."""
         if self._groups is None:
             self._groups = self._prepare(ts)
-        return RowSystem([_GroupSystem.build(self, g, ts) for g in self._groups])
+        return RowSystem.build(self, self._groups, ts)
 
     def _prepare(self, ts):
         """Root-independent parts per constrained row (beta, the constants, the soft and
         hard directions of S), stacked in groups of rows of equal counts."""
         force = np.flatnonzero(self.in_force)
-        z, _ = basis_rows(self.kind, self.k, ts.roots)
+        z, _ = basis_rows(self.kind, self.k, ts.basis)
         n_c = ts.alpha.shape[1]
         per_row = []
         for i in np.unique(self.row[force]):
@@ -133,7 +134,9 @@ class RowConstraints:
         groups = {}
         for item in per_row:
             groups.setdefault((item[1].size, item[9]), []).append(item)
-        out = []
+        n_r = ts.alpha.shape[0]
+        free = np.setdiff1d(np.arange(n_r), [it[0] for it in per_row])
+        out = [_Group.free(free, n_c)] if free.size else []
         for (_, n_h), items in groups.items():
             g_idx = np.concatenate([np.full(it[2].size, a) for a, it in enumerate(items)])
             out.append(_Group(
@@ -165,14 +168,25 @@ class _Group:
     sig: np.ndarray  # (g, n_i)
     scatter: np.ndarray | None = None  # (g n_i n_c, n_ent): entries -> (row, con, col)
 
+    @classmethod
+    def free(cls, rows, n_c) -> _Group:
+        """Rows without extra constraints."""
+        g = rows.size
+        return cls(rows=np.asarray(rows), n_h=0, cons=np.zeros((g, 0), dtype=np.int64),
+                   ent=np.zeros(0, dtype=np.int64), gi=np.zeros(0, dtype=np.int64),
+                   ci=np.zeros(0, dtype=np.int64), beta=np.zeros((g, 0, n_c, 3)),
+                   const=np.zeros((g, 0)), Gp=np.zeros((g, n_c, 3, 3)),
+                   V=np.zeros((g, 0, 0)), sig=np.zeros((g, 0)))
+
 
 @dataclass
 class _GroupSystem:
-    """A group of constrained rows at one set of roots: the soft rows ``Ws``
-    (g, n_soft, n_cols, m), scaled by ``1/sqrt(sigma)``, with targets ``ts``; the hard
-    rows ``Wh`` (g, n_hard, n_cols, m) with targets ``th``; their derivatives ``dWs``,
-    ``dWh`` by ``u_p = log(-r_p)`` (column p depends on root p only; None for fixed
-    roots); ``W`` and ``t`` unrotated."""
+    """A group of rows at one set of roots: the soft rows ``Ws`` (g, n_soft, n_cols,
+    n_f), scaled by ``1/sqrt(sigma)``, with targets ``ts``; the hard rows ``Wh``
+    (g, n_hard, n_cols, n_f) with targets ``th``; their derivatives ``dWs``, ``dWh`` by
+    the roots' ``u``, one column per dependency of the basis (None for fixed roots);
+    ``W`` and ``t`` unrotated. One column per lag function f: a constraint's value is
+    ``sum_j sum_f W[c, j, f] v_ijf``."""
 
     fixed: _Group
     W: np.ndarray
@@ -185,23 +199,28 @@ class _GroupSystem:
     dWh: np.ndarray | None
 
     @classmethod
-    def build(cls, rc: RowConstraints, fx: _Group, ts) -> _GroupSystem:
-        R = ts.roots
+    def build(cls, rc: RowConstraints | None, fx: _Group, ts) -> _GroupSystem:
+        basis = ts.basis
         deriv = ts.dPsi is not None
+        g, n_i = fx.cons.shape
+        n_c, n_f, n_d = ts.alpha.shape[1], basis.n_f, basis.n_dep
+        if n_i == 0:  # rows without extra constraints
+            e4 = np.zeros((g, 0, n_c, n_f))
+            d4 = np.zeros((g, 0, n_c, n_d)) if deriv else None
+            return cls(fixed=fx, W=e4, t=np.zeros((g, 0)), Ws=e4, ts=np.zeros((g, 0)),
+                       Wh=e4, th=np.zeros((g, 0)), dWs=d4, dWh=d4)
         ent, gi, ci = fx.ent, fx.gi, fx.ci
         i, j = fx.rows[gi], rc.col[ent]
         we = rc.weight[ent][:, None]
         if deriv:
-            z, phi, dphi = basis_rows(rc.kind[ent], rc.k[ent], R, derivative=True)
+            z, phi, dphi = basis_rows(rc.kind[ent], rc.k[ent], basis, derivative=True)
         else:
-            z, phi = basis_rows(rc.kind[ent], rc.k[ent], R)
-        g, n_i = fx.cons.shape
-        n_c, m = ts.alpha.shape[1], R.size
+            z, phi = basis_rows(rc.kind[ent], rc.k[ent], basis)
         if fx.scatter is None:  # the incidence of entries on (row, constraint, column)
             fx.scatter = np.zeros((g * n_i * n_c, ent.size))
             fx.scatter[(gi * n_i + ci) * n_c + j, np.arange(ent.size)] = 1.0
-        Gz = np.einsum("eap,ea->ep", ts.Gamma[i, j], z)
-        W = (fx.scatter @ (we * (Gz + phi))).reshape(g, n_i, n_c, m)
+        Gz = np.einsum("eaf,ea->ef", ts.Gamma[i, j], z)
+        W = (fx.scatter @ (we * (Gz + phi))).reshape(g, n_i, n_c, n_f)
         t = rc.target[fx.cons] - fx.const
         n_h = fx.n_h
         scale = 1.0 / np.sqrt(fx.sig[:, n_h:])
@@ -214,110 +233,165 @@ class _GroupSystem:
         tr = np.einsum("gcd,gc->gd", fx.V, t)
         dWs = dWh = None
         if deriv:
-            dGz = np.einsum("eap,ea->ep", ts.dGamma[i, j], z)
-            dW = (fx.scatter @ (we * (dGz + dphi))).reshape(g, n_i, n_c, m)
-            dWs, dWh = rotate(dW * R)  # d / du_p = r_p d / dr_p
+            dGz = np.einsum("ead,ea->ed", ts.dGamma[i, j], z)
+            dW = (fx.scatter @ (we * (dGz + dphi))).reshape(g, n_i, n_c, n_d)
+            dWs, dWh = rotate(dW)
         return cls(fixed=fx, W=W, t=t, Ws=Ws, ts=tr[:, n_h:] * scale, Wh=Wh, th=tr[:, :n_h],
                    dWs=dWs, dWh=dWh)
 
-    def deltas(self, ts, D, E) -> np.ndarray:
+    def deltas(self, basis, D, E) -> np.ndarray:
         """The moves ``delta_ij`` (g, n_cols, 3) of the free coefficients that, with D,
         meet the soft directions of the rows' constraints (least squares in ``Gz``)."""
         fx = self.fixed
-        v = D[fx.rows][:, None, :] * E.T[None]  # (g, n_c, m)
-        y = self.t - np.einsum("gcjp,gjp->gc", self.W, v)
+        v = basis.lag_coefficients(D[fx.rows], E)  # (g, n_c, n_f)
+        y = self.t - np.einsum("gcjf,gjf->gc", self.W, v)
         Vs, ss = fx.V[:, :, fx.n_h:], fx.sig[:, fx.n_h:]
         zc = np.einsum("gcd,gd->gc", Vs, np.einsum("gcd,gc->gd", Vs, y) / ss)
         return np.einsum("gjab,gcjb,gc->gja", fx.Gp, fx.beta, zc)
 
 
 class RowSystem:
-    """The constrained rows at one set of roots, in groups (:class:`_GroupSystem`)."""
+    """Every row at one set of roots, in groups (:class:`_GroupSystem`)."""
 
     def __init__(self, groups):
         self.groups = groups
 
-    @property
-    def rows(self) -> np.ndarray:
-        """All constrained rows."""
-        return (np.concatenate([g.fixed.rows for g in self.groups]) if self.groups
-                else np.zeros(0, dtype=np.int64))
+    @classmethod
+    def build(cls, rc, groups, ts) -> RowSystem:
+        return cls([_GroupSystem.build(rc, g, ts) for g in groups])
 
-    def deltas(self, ts, D, E) -> dict:
+    @classmethod
+    def unconstrained(cls, ts) -> RowSystem:
+        """All rows in one group, without extra constraints."""
+        n_r, n_c = ts.alpha.shape[:2]
+        return cls([_GroupSystem.build(None, _Group.free(np.arange(n_r), n_c), ts)])
+
+    @property
+    def constrained(self) -> bool:
+        """Some row has extra constraints."""
+        return any(gs.fixed.cons.shape[1] for gs in self.groups)
+
+    def deltas(self, basis, D, E) -> dict:
         """Per constrained row i its ``delta`` (n_cols, 3), see :meth:`_GroupSystem.deltas`."""
         out = {}
         for gs in self.groups:
-            for a, i in enumerate(gs.fixed.rows):
-                out[int(i)] = gs.deltas(ts, D, E)[a]
+            if gs.fixed.cons.shape[1]:
+                d = gs.deltas(basis, D, E)
+                for a, i in enumerate(gs.fixed.rows):
+                    out[int(i)] = d[a]
         return out
 
 
 @dataclass
 class RowSolution:
-    """The constrained least squares of a group of rows at one E (stacked over g):
+    """The (constrained) least squares of a group of rows at one E (stacked over g):
     D rows ``x`` (g, m), multipliers ``lam`` (g, n_h), data residuals ``rd`` (g, n_c, L),
-    soft residuals ``rs`` (g, n_s), Gram matrices ``G = M^T M`` (g, m, m), soft and hard
-    row matrices ``Ms`` (g, n_s, m), ``Ch`` (g, n_h, m)."""
+    soft residuals ``rs`` (g, n_s), Gram matrices ``G = M^T M`` (g, m, m), the rows'
+    matrices ``M`` (g, n_c, L, m), soft and hard row matrices ``Ms`` (g, n_s, m),
+    ``Ch`` (g, n_h, m); for the KKT solves the map ``Ph`` (g, m, n_h) of hard targets to
+    a particular solution, a basis ``Z`` (g, m, k) of the hard constraints' null space
+    (None: no hard constraints, the identity) and the triangular factor ``rr``
+    (g, k, k) of ``M Z``."""
 
     x: np.ndarray
     lam: np.ndarray
     rd: np.ndarray
     rs: np.ndarray
     G: np.ndarray
+    M: np.ndarray
     Ms: np.ndarray
     Ch: np.ndarray
+    Ph: np.ndarray
+    Z: np.ndarray | None
+    rr: np.ndarray
 
     @property
     def f(self) -> float:
         return float(np.sum(self.rd**2) + np.sum(self.rs**2))
 
     def rescaled(self, norm: np.ndarray) -> RowSolution:
-        """The same solution after E's rows are divided by ``norm`` (D's columns
-        multiplied): the residuals and multipliers are unchanged."""
+        """The same solution after E's rows are divided by ``norm`` and D's columns
+        multiplied by it (a gauge: one factor per chain): the residuals and multipliers
+        are unchanged."""
+        n = norm[None, :, None]
         return RowSolution(x=self.x * norm, lam=self.lam, rd=self.rd, rs=self.rs,
-                           G=self.G / np.outer(norm, norm), Ms=self.Ms / norm,
-                           Ch=self.Ch / norm)
+                           G=self.G / np.outer(norm, norm), M=self.M / norm,
+                           Ms=self.Ms / norm, Ch=self.Ch / norm, Ph=self.Ph * n,
+                           Z=None if self.Z is None else self.Z * n,
+                           rr=self.rr / norm if self.Z is None else self.rr)
+
+    def kkt(self, rhs: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
+        """``dx`` of ``[[G, C^T], [C, 0]] [dx; dlam] = [rhs; h]`` (rhs (g, m, n), h
+        (g, n_h, n)), by the null space of C and the triangular factor of ``M Z`` (not
+        by G, whose condition number is that of M squared)."""
+        dx = 0.0
+        if h is not None and h.shape[1]:
+            dx = self.Ph @ h
+            rhs = rhs - self.G @ dx
+        rt = rhs if self.Z is None else self.Z.transpose(0, 2, 1) @ rhs
+        w = np.linalg.solve(self.rr, np.linalg.solve(self.rr.transpose(0, 2, 1), rt))
+        return dx + (w if self.Z is None else self.Z @ w)
 
 
-def solve_rows(Psi, b, E, gs: _GroupSystem) -> RowSolution | None:
-    """For the rows of group ``gs`` (their ``Psi`` (g, n_c, L, m) and ``b`` (g, n_c, L)),
-    ``min ||b - M x||^2`` with ``M = [Psi_ij diag(E_j)]_j`` stacked over j plus the soft
-    rows ``Ms[k, p] = sum_j Ws[k, j, p] E_pj``, subject to ``Ch x = th``,
-    ``Ch[k, p] = sum_j Wh[k, j, p] E_pj``; KKT ``M^T M x + Ch^T lam = M^T b``. None when
-    the hard constraints cannot be met (more than m, or dependent) or leave a row's D
-    undetermined."""
-    g, n_c, L, m = Psi.shape
-    Md = (Psi * E.T[None, :, None, :]).reshape(g, n_c * L, m)
-    Ms = np.einsum("gkjp,pj->gkp", gs.Ws, E)
+def _row_matrix(W, E, basis):
+    """``X[..., p] = sum_{f: p_f = p} sum_j W[..., j, f] E_{q_f j}`` for W (g, n, n_c, n_f):
+    the rows' coefficients of D_i."""
+    Y = np.einsum("gkjf,fj->gkf", W, E[basis.qf])
+    if basis.diagonal:
+        return Y
+    out = np.zeros(Y.shape[:2] + (basis.m,))
+    np.add.at(out, (slice(None), slice(None), basis.pf), Y)
+    return out
+
+
+def solve_rows(Psi, b, E, gs: _GroupSystem, basis) -> RowSolution | None:
+    """For the rows of group ``gs`` (their ``Psi`` (g, n_c, L, n_f) and ``b`` (g, n_c, L)),
+    ``min ||b - M x||^2`` with ``M_j[:, p] = sum_{f: p_f = p} Psi_j[:, f] E_{q_f j}``
+    stacked over j plus the soft rows (:func:`_row_matrix` of ``Ws``), subject to
+    ``Ch x = th`` (:func:`_row_matrix` of ``Wh``); KKT ``M^T M x + Ch^T lam = M^T b``.
+    None when the hard constraints cannot be met (more than m, or dependent) or leave a
+    row's D undetermined."""
+    g, n_c, L, _ = Psi.shape
+    m = basis.m
+    Y = Psi * E[basis.qf].T[None, :, None, :]
+    if basis.diagonal:
+        M4 = Y
+    else:
+        M4 = np.zeros((g, n_c, L, m))
+        for f in range(basis.n_f):
+            M4[..., basis.pf[f]] += Y[..., f]
+    Md = M4.reshape(g, n_c * L, m)
+    Ms = _row_matrix(gs.Ws, E, basis)
     M = np.concatenate([Md, Ms], axis=1)
     bb = np.concatenate([b.reshape(g, n_c * L), gs.ts], axis=1)
     n_h = gs.th.shape[1]
     if n_h > m:
         return None
-    Ch = np.einsum("gkjp,pj->gkp", gs.Wh, E)
+    Ch = _row_matrix(gs.Wh, E, basis)
     if n_h:
         Qc, Rc = np.linalg.qr(Ch.transpose(0, 2, 1), mode="complete")  # (g,m,m), (g,m,n_h)
         Rc = Rc[:, :n_h]
         dc = np.abs(np.diagonal(Rc, axis1=1, axis2=2))
         if not np.all(np.isfinite(dc)) or (dc.min(axis=1) <= 1e-12 * dc.max(axis=1)).any():
             return None
-        y = np.linalg.solve(Rc.transpose(0, 2, 1), gs.th[..., None])[..., 0]
-        xp = np.einsum("gpk,gk->gp", Qc[:, :, :n_h], y)
+        Ph = Qc[:, :, :n_h] @ np.linalg.inv(Rc.transpose(0, 2, 1))  # C Ph = I
+        xp = np.einsum("gpk,gk->gp", Ph, gs.th)
         Z = Qc[:, :, n_h:]
     else:
+        Ph = np.zeros((g, m, 0))
         xp = np.zeros((g, m))
-        Z = np.broadcast_to(np.eye(m), (g, m, m))
+        Z = None
     x = xp
-    if Z.shape[2]:
-        MZ = M @ Z
+    rr = np.zeros((g, 0, 0))
+    if Z is None or Z.shape[2]:
+        MZ = M if Z is None else M @ Z
         q, rr = np.linalg.qr(MZ)
         d = np.abs(np.diagonal(rr, axis1=1, axis2=2))
-        big = np.abs(M).max(axis=(1, 2))
-        if not np.all(np.isfinite(d)) or (d.min(axis=1) <= 1e-13 * big).any():
+        if not np.all(np.isfinite(d)) or (d.min(axis=1) <= 1e-13 * d.max(axis=1)).any():
             return None
         rhs = np.einsum("glk,gl->gk", q, bb - np.einsum("glp,gp->gl", M, xp))
         w = np.linalg.solve(rr, rhs[..., None])[..., 0]
-        x = xp + np.einsum("gpk,gk->gp", Z, w)
+        x = xp + (w if Z is None else np.einsum("gpk,gk->gp", Z, w))
     r = bb - np.einsum("glp,gp->gl", M, x)
     lam = np.zeros((g, n_h))
     if n_h:
@@ -325,30 +399,45 @@ def solve_rows(Psi, b, E, gs: _GroupSystem) -> RowSolution | None:
         lam = np.linalg.solve(Rc, np.einsum("gpk,gp->gk", Qc[:, :, :n_h], Mtr)[..., None])[..., 0]
     G = M.transpose(0, 2, 1) @ M
     return RowSolution(x=x, lam=lam, rd=r[:, : n_c * L].reshape(g, n_c, L),
-                       rs=r[:, n_c * L:], G=G, Ms=Ms, Ch=Ch)
+                       rs=r[:, n_c * L:], G=G, M=M4, Ms=Ms, Ch=Ch, Ph=Ph, Z=Z, rr=rr)
 
 
-def _extra_rows(Wk, dWk, wr, E, D, n_e, n):
-    """For rows ``sum_j Wk[g, k, j, p] E_pj`` of the unknown D: the derivative of their
-    value at D, ``U`` (g, n_k, n), and ``(dM)^T wr`` (g, m, n), by E (p-major) and u."""
-    g, nk, n_c, m = Wk.shape
-    ar = np.arange(m)
-    ie = ar[:, None] * n_c + np.arange(n_c)[None, :]
+def _onehot(idx, n):
+    out = np.zeros((idx.size, n))
+    out[np.arange(idx.size), idx] = 1.0
+    return out
+
+
+def _extra_rows(Wk, dWk, wr, E, D, basis, n_e, n):
+    """For rows ``sum_j sum_f Wk[g, k, j, f] D_{p_f} E_{q_f j}`` of the unknown D: the
+    derivative of their value at D, ``U`` (g, n_k, n), and ``(dM)^T wr`` (g, m, n), by E
+    (q-major) and u."""
+    g, nk, n_c, n_f = Wk.shape
+    m = basis.m
+    pf, qf = basis.pf, basis.qf
+    Sq = _onehot(qf, m)
+    # d/dE_qj: sum_{f: q_f = q} Wk[.., j, f] D_{p_f}
     U = np.zeros((g, nk, n))
-    U[:, :, :n_e] = (Wk.transpose(0, 1, 3, 2) * D[:, None, :, None]).reshape(g, nk, n_e)
+    U[:, :, :n_e] = np.einsum("gkjf,gf,fq->gkqj", Wk, D[:, pf], Sq).reshape(g, nk, n_e)
+    # (dM/dE_qj)[:, p] = Wk[.., j, f(p, q)]: S[p, (q, j)] = sum_k Wk[k, j, f] wr_k
     Sk = np.zeros((g, m, n))
-    Sk[:, ar[:, None], ie] = np.einsum("gkjp,gk->gpj", Wk, wr)
+    Sk[:, pf[:, None], qf[:, None] * n_c + np.arange(n_c)[None, :]] = np.einsum(
+        "gkjf,gk->gfj", Wk, wr)
     if dWk is not None:
-        U[:, :, n_e:] = np.einsum("gkjq,qj,gq->gkq", dWk, E, D)
-        Sk[:, ar, n_e + ar] = np.einsum("gkjq,qj,gk->gq", dWk, E, wr)
+        df, dl = basis.dep_f, basis.dep_l
+        vdep = D[:, pf[df]][:, None, :] * E[qf[df]].T[None, :, :]  # (g, n_c, n_dep)
+        U[:, :, n_e:] = np.einsum("gkjd,gjd,dl->gkl", dWk, vdep, _onehot(dl, m))
+        # S[p, u_l] = sum_{dep: l} sum_j sum_k dWk[k, j, d] E_{q j} wr_k, p = p_{f_d}
+        val = np.einsum("gkjd,dj,gk->gd", dWk, E[qf[df]], wr)
+        np.add.at(Sk, (slice(None), pf[df], n_e + dl), val)
     return U, Sk
 
 
-def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, PtP=None):
-    """``J^T J`` and ``J^T r`` of a group of constrained rows' residuals (summed over the
-    rows), as a function of E (p-major, ``p * n_cols + j``) and, when ``T`` (the
-    derivative of ``Psi`` by each column's own ``u_p``) is given, the root parameters;
-    J the exact Jacobian of the projected residual.
+def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, basis):
+    """``J^T J`` and ``J^T r`` of a group of rows' residuals (summed over the rows), as a
+    function of E (q-major, ``q * n_cols + j``) and, when ``T`` (the derivatives of
+    ``Psi`` by the roots' ``u``, one column per dependency of ``basis``) is given, the
+    root parameters; J the exact Jacobian of the projected residual (Golub and Pereyra).
 
     With ``U = (dM) x`` (the residual's derivative at fixed x), ``P = M^T U``,
     ``S = (dM)^T r``, ``Y = (dC)^T lam`` and ``Uh = (dC) x``, the derivative of the
@@ -356,41 +445,48 @@ def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, PtP=Non
     ``[[G, C^T], [C, 0]] [dx; dlam] = [S - P - Y; -Uh]``; then ``J = -U - M dx``,
     ``J^T J = U^T U + P^T dx + dx^T P + dx^T G dx`` and ``J^T r = -U^T r + Uh^T lam``.
     """
-    g, n_c, L, m = Psi.shape
+    g, n_c, L, n_f = Psi.shape
+    m = basis.m
     n_e = m * n_c
     n_u = 0 if T is None else m
     n = n_e + n_u
-    D, rd = sol.x, sol.rd
-    if PtP is None:
-        PtP = np.einsum("gjlp,gjlq->gjpq", Psi, Psi)
-    Pr = np.einsum("gjlp,gjl->gjp", Psi, rd)  # (g, n_c, m)
-    ar = np.arange(m)
-    jj = np.arange(n_c)
-    ie = ar[:, None] * n_c + jj[None, :]
-    # U^T U summed over the rows: E-E block diagonal in j, E-u, u-u
+    D, rd, M4 = sol.x, sol.rd, sol.M
+    pf, qf = basis.pf, basis.qf
+    Sq = _onehot(qf, m)
+    # U_E[g, j, :, q] = d(M x)/dE_qj (block j), U_u[g, j, :, l] = d(M x)/du_l
+    if basis.diagonal:
+        UE = Psi * D[:, None, None, :]
+    else:
+        UE = np.einsum("gjlf,gf,fq->gjlq", Psi, D[:, pf], Sq)
     UtU = np.zeros((n, n))
+    jj = np.arange(n_c)
     ee = np.zeros((m, n_c, m, n_c))
-    ee[:, jj, :, jj] = np.einsum("gp,gq,gjpq->jpq", D, D, PtP)
+    ee[:, jj, :, jj] = np.einsum("gjlq,gjlr->jqr", UE, UE)
     UtU[:n_e, :n_e] = ee.reshape(n_e, n_e)
-    P = np.zeros((g, m, n))  # M^T U per row
-    P[:, :, :n_e] = np.einsum("qj,gjqp,gp->gqpj", E, PtP, D).reshape(g, m, n_e)
+    P = np.zeros((g, m, n))
+    P[:, :, :n_e] = np.einsum("gjlp,gjlq->gpqj", M4, UE).reshape(g, m, n_e)
     S = np.zeros((g, m, n))
-    S[:, ar[:, None], ie] = Pr.transpose(0, 2, 1)
+    Pr = np.einsum("gjlf,gjl->gfj", Psi, rd)
+    S[:, pf[:, None], qf[:, None] * n_c + jj[None, :]] = Pr
     Utr = np.zeros(n)
-    Utr[:n_e] = np.einsum("gp,gjp->pj", D, Pr).ravel()
+    Utr[:n_e] = np.einsum("gjlq,gjl->qj", UE, rd).ravel()
     if n_u:
-        PtT = np.einsum("gjlp,gjlq->gjpq", Psi, T)
-        TtT = np.einsum("gjlp,gjlq->gjpq", T, T)
-        Tr = np.einsum("gjlq,gjl->gjq", T, rd)
-        Eu = np.einsum("gp,gq,qj,gjpq->pjq", D, D, E, PtT).reshape(n_e, m)
+        df, dl = basis.dep_f, basis.dep_l
+        vdep = D[:, pf[df]][:, None, :] * E[qf[df]].T[None, :, :]  # (g, n_c, n_dep)
+        if basis.diagonal:
+            Uu = T * vdep[:, :, None, :]
+        else:
+            Uu = np.einsum("gjld,gjd,dq->gjlq", T, vdep, _onehot(dl, m))
+        Eu = np.einsum("gjlq,gjlr->qjr", UE, Uu).reshape(n_e, m)
         UtU[:n_e, n_e:] = Eu
         UtU[n_e:, :n_e] = Eu.T
-        UtU[n_e:, n_e:] = np.einsum("gq,gr,qj,rj,gjqr->qr", D, D, E, E, TtT)
-        P[:, :, n_e:] = np.einsum("pj,gjpq,qj,gq->gpq", E, PtT, E, D)
-        S[:, ar, n_e + ar] = np.einsum("qj,gjq->gq", E, Tr)
-        Utr[n_e:] = np.einsum("qj,gq,gjq->q", E, D, Tr)
+        UtU[n_e:, n_e:] = np.einsum("gjlq,gjlr->qr", Uu, Uu)
+        P[:, :, n_e:] = np.einsum("gjlp,gjlq->gpq", M4, Uu)
+        val = np.einsum("gjld,gjl,dj->gd", T, rd, E[qf[df]])
+        np.add.at(S, (slice(None), pf[df], n_e + dl), val)
+        Utr[n_e:] = np.einsum("gjlq,gjl->q", Uu, rd)
     if gs.Ws.shape[1]:
-        Us, Ss = _extra_rows(gs.Ws, gs.dWs if n_u else None, sol.rs, E, D, n_e, n)
+        Us, Ss = _extra_rows(gs.Ws, gs.dWs if n_u else None, sol.rs, E, D, basis, n_e, n)
         Uf = Us.reshape(-1, n)
         UtU += Uf.T @ Uf
         P += sol.Ms.transpose(0, 2, 1) @ Us
@@ -401,15 +497,11 @@ def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, PtP=Non
     grad = -Utr
     n_h = gs.Wh.shape[1]
     if n_h:
-        Uh, Y = _extra_rows(gs.Wh, gs.dWh if n_u else None, sol.lam, E, D, n_e, n)
-        K = np.zeros((g, m + n_h, m + n_h))
-        K[:, :m, :m] = G
-        K[:, :m, m:] = sol.Ch.transpose(0, 2, 1)
-        K[:, m:, :m] = sol.Ch
-        dx = np.linalg.solve(K, np.concatenate([rhs - Y, -Uh], axis=1))[:, :m]
+        Uh, Y = _extra_rows(gs.Wh, gs.dWh if n_u else None, sol.lam, E, D, basis, n_e, n)
+        dx = sol.kkt(rhs - Y, -Uh)
         grad = grad + np.einsum("gkn,gk->n", Uh, sol.lam)
     else:
-        dx = np.linalg.solve(G, rhs)
+        dx = sol.kkt(rhs)
     # sum over the rows of P^T dx + dx^T P + dx^T G dx, as products over (row, p)
     Pf, dxf, Gdx = P.reshape(-1, n), dx.reshape(-1, n), (G @ dx).reshape(-1, n)
     PtD = Pf.T @ dxf

@@ -35,6 +35,7 @@ from scipy.linalg import null_space
 
 from ..aero import AeroData
 from ..constraints import ConstraintTable
+from .lags import LagBasis
 
 __all__ = ["TermSystem", "build_term_system", "lag_basis", "lag_basis_derivative"]
 
@@ -97,8 +98,13 @@ class TermSystem:
         least-squares values adds ``delta^T Gz delta`` to the squared error (the
         residual ``b - Psi v`` is orthogonal to ``W Z N``).
     dPsi, dGamma : ndarray, or None
-        ``d Psi[..., p] / d r_p`` and ``d Gamma[..., p] / d r_p`` (column p depends on
-        root p only), when built with ``derivative=True``.
+        The derivatives of Psi's and Gamma's columns by the roots they depend on, by
+        ``u = log(-r)``: column d is that of function ``basis.dep_f[d]`` by root
+        ``basis.dep_l[d]`` (for a diagonal R, column p by its own root p), when built
+        with ``derivative=True``.
+    basis : LagBasis, optional
+        The lag functions (columns of Psi and Gamma); None for a diagonal R of
+        ``roots``.
     """
 
     b: np.ndarray
@@ -110,6 +116,7 @@ class TermSystem:
     Gz: np.ndarray | None = None
     dPsi: np.ndarray | None = None
     dGamma: np.ndarray | None = None
+    basis: LagBasis | None = None
 
     def residual(self, v: np.ndarray) -> np.ndarray:
         """Weighted residuals ``b - Psi v`` for lag coefficients v (n_rows, n_cols, m)."""
@@ -125,36 +132,40 @@ class TermSystem:
 
 
 def build_term_system(
-    data: AeroData, table: ConstraintTable, W: np.ndarray, roots: np.ndarray, *,
+    data: AeroData, table: ConstraintTable, W: np.ndarray, roots, *,
     derivative: bool = False,
 ) -> TermSystem:
-    """Reduce every term to ``(b, Psi, alpha, Gamma)`` for the given roots; with
-    ``derivative`` also ``dPsi``, the derivative of each column of Psi with respect to
-    its root (the reduction is linear in the lag basis and the constraint rows)."""
-    roots = np.asarray(roots, dtype=float)
+    """Reduce every term to ``(b, Psi, alpha, Gamma)`` for the given roots (an array:
+    R diagonal; or a :class:`~msopt.fit.lags.LagBasis`, one column per lag function);
+    with ``derivative`` also ``dPsi`` and ``dGamma``, the derivatives of their columns
+    by the roots' ``u = log(-r)`` (the reduction is linear in the lag basis and the
+    constraint rows)."""
+    basis = roots if isinstance(roots, LagBasis) else LagBasis(np.asarray(roots, dtype=float))
+    roots = basis.roots
     n_k, n_r, n_c = data.Q.shape
-    m = roots.size
+    m = basis.n_f
     L = 2 * n_k
     Z = coefficient_basis(data.k)
     # with the derivative the reduction runs once on the lag basis and its root
-    # derivative side by side (2 m columns), split at the end
-    Phi = lag_basis(data.k, roots)
+    # derivative side by side, split at the end
+    Phi = basis.rows(data.k)
     if derivative:
-        Phi = np.hstack([Phi, lag_basis_derivative(data.k, roots)])
+        Phi = np.hstack([Phi, basis.rows_du(data.k)])
     n_v = Phi.shape[1]
+    n_d = n_v - m
     y = np.concatenate([data.Q.real, data.Q.imag], axis=0).transpose(1, 2, 0)  # (n_r,n_c,L)
     w = np.concatenate([W, W], axis=0).transpose(1, 2, 0)
     b = np.empty((n_r, n_c, L))
     Psi = np.empty((n_r, n_c, L, m))
     alpha = np.empty((n_r, n_c, 3))
     Gamma = np.empty((n_r, n_c, 3, m))
-    dPsi = np.empty((n_r, n_c, L, m)) if derivative else None
-    dGamma = np.empty((n_r, n_c, 3, m)) if derivative else None
+    dPsi = np.empty((n_r, n_c, L, n_d)) if derivative else None
+    dGamma = np.empty((n_r, n_c, 3, n_d)) if derivative else None
     Nall = np.zeros((n_r, n_c, 3, 3))
     Gz = np.zeros((n_r, n_c, 3, 3))
-    slope_row = -1.0 / roots  # the slope constraint's lag row, and its root derivative
+    slope_row = basis.slope()  # the slope constraint's lag row, and its root derivative
     if derivative:
-        slope_row = np.r_[slope_row, 1.0 / roots**2]
+        slope_row = np.r_[slope_row, basis.slope_du()]
     sig = table.signature()
     for code in np.unique(sig):
         sel = sig == code
@@ -218,4 +229,4 @@ def build_term_system(
             dPsi[sel] = Phi1[..., m:]
             dGamma[sel] = G_part[..., m:]
     return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots, N=Nall, Gz=Gz,
-                      dPsi=dPsi, dGamma=dGamma)
+                      dPsi=dPsi, dGamma=dGamma, basis=basis)

@@ -139,12 +139,16 @@ class LinearRows:
         return c[first], lin[first], w
 
     def values(self, A0, A1, A2, D, E, R) -> np.ndarray:
-        """The constrained values at the approximation's matrices, shape (n_con,)."""
+        """The constrained values at the approximation's matrices (R: the roots of a
+        diagonal R, or a :class:`~msopt.fit.lags.LagBasis`), shape (n_con,)."""
+        from .lags import LagBasis
+
+        basis = R if isinstance(R, LagBasis) else LagBasis(np.asarray(R, dtype=float))
         D, E = np.asarray(D, dtype=float), np.asarray(E, dtype=float)
         A = np.stack([np.asarray(A0), np.asarray(A1), np.asarray(A2)], axis=-1)
-        z, phi = basis_rows(self.kind, self.k, R)
+        z, phi = basis_rows(self.kind, self.k, basis)
         i, j = self.row[self.con], self.col
-        v = D[i] * E[:, j].T  # (n_ent, m)
+        v = D[i][:, basis.pf] * E[basis.qf][:, j].T  # (n_ent, n_f)
         val = np.einsum("ea,ea->e", z, A[i, j]) + np.einsum("ep,ep->e", phi, v)
         return np.bincount(self.con, weights=self.weight * val, minlength=self.n_con)
 
@@ -155,13 +159,16 @@ class LinearRows:
 
 def basis_rows(kind, k, roots, derivative: bool = False):
     """Coefficient rows ``z`` (shape (n, 3), multiplying ``(A0, A1, A2)``) and lag-basis
-    rows ``phi`` (shape (n, m), multiplying the lag coefficients) of values of the given
-    kinds at the given k; with ``derivative`` also ``d phi / d r_p`` per root.
+    rows ``phi`` (shape (n, n_f), multiplying the lag coefficients, one per lag function)
+    of values of the given kinds at the given k; with ``derivative`` also their
+    derivatives by the roots' ``u = log(-r)``, one column per dependency of the basis
+    (for a diagonal R, ``r_p d phi_p / d r_p``).
 
-    ``re``: ``z = (1, 0, -k^2)``, ``phi_p = k^2 / (k^2 + r_p^2)`` (Eq. 19); ``im``:
-    ``z = (0, k, 0)``, ``phi_p = -k r_p / (k^2 + r_p^2)`` (Eq. 20); ``slope``:
-    ``z = (0, 1, 0)``, ``phi_p = -1 / r_p``; ``a2``: ``z = (0, 0, 1)``, ``phi = 0``;
-    ``a1``: ``z = (0, 1, 0)``, ``phi = 0``.
+    ``re``: ``z = (1, 0, -k^2)``, ``phi_f = Re B_f(ik)`` (for a diagonal R
+    ``k^2 / (k^2 + r_p^2)``, Eq. 19); ``im``: ``z = (0, k, 0)``, ``phi_f = Im B_f(ik)``
+    (``-k r_p / (k^2 + r_p^2)``, Eq. 20); ``slope``: ``z = (0, 1, 0)``, ``phi_f =
+    B_f'(0)`` (``-1 / r_p``); ``a2``: ``z = (0, 0, 1)``, ``phi = 0``; ``a1``:
+    ``z = (0, 1, 0)``, ``phi = 0``.
 
     Parameters
     ----------
@@ -169,21 +176,23 @@ def basis_rows(kind, k, roots, derivative: bool = False):
         Indices into :data:`KINDS`.
     k : array_like, shape (n,)
         Reduced frequencies (used by ``re`` and ``im``).
-    roots : array_like, shape (m,)
-        The roots.
+    roots : array_like, shape (m,), or LagBasis
+        The roots (R diagonal) or the lag functions.
     derivative : bool
-        Also return ``d phi / d r_p``.
+        Also return the derivatives.
 
     Returns
     -------
     z : ndarray, shape (n, 3)
-    phi : ndarray, shape (n, m)
-    dphi : ndarray, shape (n, m)
+    phi : ndarray, shape (n, n_f)
+    dphi : ndarray, shape (n, n_dep)
         Only with ``derivative``.
     """
+    from .lags import LagBasis
+
+    basis = roots if isinstance(roots, LagBasis) else LagBasis(np.asarray(roots, dtype=float))
     kind = np.asarray(kind, dtype=np.int64).ravel()
     k = np.asarray(k, dtype=float).ravel()
-    r = np.asarray(roots, dtype=float).ravel()
     n = kind.size
     z = np.zeros((n, 3))
     re, im, sl = kind == 0, kind == 1, kind == 2
@@ -193,15 +202,18 @@ def basis_rows(kind, k, roots, derivative: bool = False):
     z[sl, 1] = 1.0
     z[kind == 3, 2] = 1.0
     z[kind == 4, 1] = 1.0
-    phi = np.zeros((n, r.size))
-    kr, ki = k[re, None], k[im, None]
-    phi[re] = kr**2 / (kr**2 + r**2)
-    phi[im] = -ki * r / (ki**2 + r**2)
-    phi[sl] = -1.0 / r
-    if not derivative:
-        return z, phi
-    d = np.zeros((n, r.size))
-    d[re] = -2.0 * kr**2 * r / (kr**2 + r**2) ** 2
-    d[im] = -ki * (ki**2 - r**2) / (ki**2 + r**2) ** 2
-    d[sl] = 1.0 / r**2
-    return z, phi, d
+    phi = np.zeros((n, basis.n_f))
+    d = np.zeros((n, basis.n_dep)) if derivative else None
+    freq = re | im
+    if freq.any():
+        ku, inv = np.unique(k[freq], return_inverse=True)
+        rows = basis.rows(ku)  # (2 n_u, n_f): real rows, then imaginary rows
+        idx = inv + np.where(im[freq], ku.size, 0)
+        phi[freq] = rows[idx]
+        if derivative:
+            d[freq] = basis.rows_du(ku)[idx]
+    if sl.any():
+        phi[sl] = basis.slope()
+        if derivative:
+            d[sl] = basis.slope_du()
+    return (z, phi, d) if derivative else (z, phi)

@@ -1009,10 +1009,10 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=()):
     R = ws.R
     try:
         if free is None:
-            D, E, eps, steps = refine_lags(build_term_system(data, table, W, R), ws.E,
-                                           max_iter=max_iter)
+            D, E, R, eps, steps, _ = refine_lags(build_term_system(data, table, W, R), ws.E,
+                                                 max_iter=max_iter)
         else:
-            D, E, R, eps, steps = refine_lags_and_roots(
+            D, E, R, eps, steps, _ = refine_lags_and_roots(
                 data, table, W, ws.R, ws.E, bounds=free[:2], gap=free[2], max_iter=max_iter)
     except ValueError:
         return ws, False
@@ -1057,10 +1057,10 @@ def _constrained_from(data, table, W, R, E, free, rc, max_iter, rounds=8):
     for _ in range(rounds):
         try:
             if free is None:
-                D, E, eps, steps = refine_lags(build_term_system(data, table, W, R), E,
-                                               max_iter=max_iter, constraints=rc)
+                D, E, R, eps, steps, _ = refine_lags(build_term_system(data, table, W, R), E,
+                                                     max_iter=max_iter, constraints=rc)
             else:
-                D, E, R, eps, steps = refine_lags_and_roots(
+                D, E, R, eps, steps, _ = refine_lags_and_roots(
                     data, table, W, R, E, bounds=free[:2], gap=free[2], max_iter=max_iter,
                     constraints=rc)
         except ValueError:

@@ -20,12 +20,16 @@ reaches the fixed-root optimum in 93 steps (0.13 s on one thread) where 300 ALS 
 stop 37 % above it, and Ipopt started there confirms it in 2 iterations.
 
 With free roots (:func:`refine_lags_and_roots`) the roots join E as unknowns, in
-``u = log(-r)`` where the bounds and the minimum gap are linear; ``Psi`` depends on
-each root through its own column only (``TermSystem.dPsi``). The steps respect the
-root constraints by an active set on those already met with equality and a projection
-back onto the feasible roots. :func:`msopt.fit.fit_nlp` runs it after each ALS warm
-start (``NLPSettings(varpro_max_iter=1000)`` by default) and hands the result to Ipopt,
-which starts there as from an optimum when the projection stopped before its cap.
+``u = log(-r)`` where the bounds and the minimum gap are linear; each column of ``Psi``
+depends on the roots of its lag function only (``TermSystem.dPsi``). The steps respect
+the root constraints by an active set on those already met with equality and a
+projection back onto the feasible roots. Roots may also be chained
+(:class:`~msopt.fit.lags.LagBasis`: R bidiagonal between them, the same approximations
+for distinct roots) and are then kept only in order, so that they may meet, down to a
+Jordan block. :func:`msopt.fit.fit_nlp` runs
+it after each ALS warm start (``NLPSettings(varpro_max_iter=1000)`` by default) and
+hands the result to Ipopt, which starts there as from an optimum when the projection
+stopped before its cap.
 """
 
 from __future__ import annotations
@@ -37,42 +41,51 @@ from scipy.linalg import cho_factor, cho_solve
 
 from ._rowcon import RowConstraints, RowSystem, rows_normal_equations, solve_rows
 from ._terms import TermSystem, build_term_system
+from .lags import LagBasis
 
 __all__ = ["refine_lags", "refine_lags_and_roots", "projected_coefficients"]
 
 
 class _State(NamedTuple):
-    """A point of the projected problem: the reduced basis Psi and its root derivative
-    T (None for fixed roots), the least-squares D, the QR factors of each row's matrix
-    ``Psi diag(E_j)``, the residuals r and the squared error f; ``PtP``, the products
-    ``Psi^T Psi`` per term, when known (fixed roots: the same at every step); ``con``,
-    with extra constraints, the rows they restrict (:class:`_Constrained`)."""
+    """A point of the projected problem: the lag functions, the reduced basis Psi and
+    its root derivative T (None for fixed roots), the data b, every row's system
+    (:class:`~msopt.fit._rowcon.RowSystem`, in groups) and its solution per group, the
+    least-squares D and the squared error f."""
 
+    basis: LagBasis
     Psi: np.ndarray
     T: np.ndarray | None
+    b: np.ndarray
+    rows: RowSystem
+    solved: list
     D: np.ndarray
-    Q: np.ndarray
-    R: np.ndarray
-    r: np.ndarray
     f: float
     PtP: np.ndarray | None = None
-    con: _Constrained | None = None
+
+    def rescaled(self, norm: np.ndarray) -> _State:
+        """The same point after E's rows are divided by ``norm`` (one factor per chain)
+        and D's columns multiplied by it."""
+        return self._replace(D=self.D * norm, solved=[s.rescaled(norm) for s in self.solved])
 
 
-class _Constrained(NamedTuple):
-    """The rows with extra constraints at one point: their system
-    (:class:`~msopt.fit._rowcon.RowSystem`) and per group of rows the solution of
-    :func:`~msopt.fit._rowcon.solve_rows`."""
+class _FreeDiag(NamedTuple):
+    """The least squares of a group of rows without extra constraints, for a diagonal R:
+    D rows ``x``, the QR factors ``Q``, ``Rr`` of each row's matrix ``Psi diag(E_j)``,
+    the residuals ``rd`` and the squared error ``f``."""
 
-    system: RowSystem
-    solved: list
+    x: np.ndarray
+    Q: np.ndarray
+    Rr: np.ndarray
+    rd: np.ndarray
+    f: float
 
-    def rescaled(self, norm):
-        return _Constrained(self.system, [s.rescaled(norm) for s in self.solved])
+    def rescaled(self, norm: np.ndarray) -> _FreeDiag:
+        return self._replace(x=self.x * norm, Rr=self.Rr / norm[None, None, :])
 
 
-def _solve_D(b, Psi, E):
-    """Row-wise least squares for D given E: D, the QR factors, residuals, f."""
+def _solve_D(b, Psi, E) -> _FreeDiag | None:
+    """Row-wise least squares for D given E (a diagonal R, no extra constraints): D, the
+    QR factors, residuals, f; None when a row's D is undetermined."""
     n_r, n_c, L, m = Psi.shape
     M = (Psi * E.T[None, :, None, :]).reshape(n_r, n_c * L, m)
     Q, Rr = np.linalg.qr(M)
@@ -83,60 +96,57 @@ def _solve_D(b, Psi, E):
     c = np.einsum("ilm,il->im", Q, bb)
     D = np.linalg.solve(Rr, c[..., None])[..., 0]
     r = bb - np.einsum("ilm,im->il", Q, c)
-    return D, Q, Rr, r.reshape(n_r, n_c, L), float(np.sum(r**2))
+    return _FreeDiag(D, Q, Rr, r.reshape(n_r, n_c, L), float(np.sum(r**2)))
 
 
-def _solve(b, Psi, E, rs: RowSystem | None):
-    """D for given E, row by row: least squares, and on the rows of ``rs`` the
-    constrained least squares; None when a row's D is undetermined or its constraints
-    cannot be met."""
-    out = _solve_D(b, Psi, E)
-    if out is None or rs is None:
-        return out, None
-    D, Q, Rr, r, f = out
+def _solve(basis, Psi, T, b, E, rows: RowSystem, PtP=None) -> _State | None:
+    """D for given E, row by row (the constrained least squares on rows with extra
+    constraints); None when a row's D is undetermined or its constraints cannot be
+    met."""
+    D = np.zeros((Psi.shape[0], basis.m))
+    f = 0.0
     solved = []
-    for gs in rs.groups:
-        rows = gs.fixed.rows
-        sol = solve_rows(Psi[rows], b[rows], E, gs)
+    for gs in rows.groups:
+        r = gs.fixed.rows
+        if basis.diagonal and not gs.fixed.cons.shape[1]:
+            sol = _solve_D(b[r], Psi[r], E)
+        else:
+            sol = solve_rows(Psi[r], b[r], E, gs, basis)
         if sol is None:
-            return None, None
+            return None
         solved.append(sol)
-        f += sol.f - float(np.sum(r[rows] ** 2))
-        D[rows], r[rows] = sol.x, sol.rd
-    return (D, Q, Rr, r, f), _Constrained(rs, solved)
+        D[r] = sol.x
+        f += sol.f
+    return _State(basis, Psi, T, b, rows, solved, D, f, PtP)
 
 
 def _normal_equations(s: _State, E):
-    """``J^T J`` and ``J^T r`` of the projected residual: the rows without extra
-    constraints by :func:`_free_normal_equations`, those with them by
-    :func:`~msopt.fit._rowcon.row_normal_equations`."""
-    if s.con is None:
-        return _free_normal_equations(s, E)
-    con = s.con.system.rows
-    free = np.setdiff1d(np.arange(s.D.shape[0]), con)
-    if free.size:
-        sub = _State(s.Psi[free], None if s.T is None else s.T[free], s.D[free], s.Q[free],
-                     s.R[free], s.r[free], 0.0, None if s.PtP is None else s.PtP[free])
-        JtJ, g = _free_normal_equations(sub, E)
-    else:
-        n = E.size + (0 if s.T is None else E.shape[0])
-        JtJ, g = np.zeros((n, n)), np.zeros(n)
-    for gs, sol in zip(s.con.system.groups, s.con.solved, strict=True):
-        rows = gs.fixed.rows
-        J1, g1 = rows_normal_equations(
-            s.Psi[rows], None if s.T is None else s.T[rows], E, sol, gs,
-            None if s.PtP is None else s.PtP[rows])
-        JtJ = JtJ + J1
-        g = g + g1
+    """``J^T J`` and ``J^T r`` of the projected residual, J the exact Jacobian of Golub
+    and Pereyra (summed over the groups of rows,
+    :func:`~msopt.fit._rowcon.rows_normal_equations`). Unknowns: E (row-major,
+    ``q * n_cols + j``), then, when ``s.T`` is given, one per root."""
+    JtJ = g = 0.0
+    for gs, sol in zip(s.rows.groups, s.solved, strict=True):
+        r = gs.fixed.rows
+        T = None if s.T is None else s.T[r]
+        if isinstance(sol, _FreeDiag):
+            J1, g1 = _diagonal_normal_equations(sol, s.Psi[r], T, E,
+                                                None if s.PtP is None else s.PtP[r])
+        else:
+            J1, g1 = rows_normal_equations(s.Psi[r], T, E, sol, gs, s.basis)
+        JtJ, g = JtJ + J1, g + g1
     return JtJ, g
 
 
-def _free_normal_equations(s: _State, E):
+def _diagonal_normal_equations(s: _FreeDiag, Psi, T, E, PtP=None):
     """``J^T J`` and ``J^T r`` of the projected residual, J the full Jacobian of Golub and
     Pereyra.
 
-    Unknowns: E (p-major, ``(p, j)``), then, when ``s.T`` (the derivative of Psi with
-    respect to each root's own parameter, shape of Psi) is given, one per root. With
+    The rows of a group without extra constraints and a diagonal R (one lag function per
+    root): the same numbers as :func:`~msopt.fit._rowcon.rows_normal_equations`, from
+    the rows' QR factors and in fewer operations (1.5-2.9 times faster on the bundled
+    tables). Unknowns: E (row-major, ``(p, j)``), then, when ``T`` (the derivative of
+    Psi with respect to each root's own u, shape of Psi) is given, one per root. With
     ``U`` the Jacobian of the residual before projection and ``M = Q R`` a row's matrix,
     ``J = -(I - Q Q^T) U - Q R^-T (dM^T r)`` row by row. The two parts are orthogonal,
     so ``J^T J = U^T U - (Q^T U)^T (Q^T U) + S^T (R^T R)^-1 S`` with ``S`` the
@@ -146,7 +156,7 @@ def _free_normal_equations(s: _State, E):
     at eps_t 0.020885 after 894 steps, where the full Jacobian reaches 0.020516 in
     363.
     """
-    Psi, T, D, Q, r = s.Psi, s.T, s.D, s.Q, s.r
+    D, Q, r = s.x, s.Q, s.rd
     n_r, n_c, L, m = Psi.shape
     PsiT = Psi.swapaxes(2, 3)  # (n_r, n_c, m, L)
     Q4 = Q.reshape(n_r, n_c, L, m)
@@ -157,11 +167,11 @@ def _free_normal_equations(s: _State, E):
     UtU = np.zeros((n_e + n_u, n_e + n_u))
     jj = np.arange(n_c)
     EE = UtU[:n_e, :n_e].reshape(m, n_c, m, n_c)
-    PtP = s.PtP if s.PtP is not None else PsiT @ Psi
+    PtP = PtP if PtP is not None else PsiT @ Psi
     EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
     rT = (PsiT @ r[..., None])[..., 0]  # (n_r, n_c, m)
     g = -np.einsum("ip,ijp->pj", D, rT).ravel()
-    Rinv = np.linalg.inv(s.R)
+    Rinv = np.linalg.inv(s.Rr)
     Gi = Rinv @ Rinv.swapaxes(1, 2)  # (M^T M)^-1 per row
     Y = Gi[:, :, :, None] * rT.transpose(0, 2, 1)[:, None, :, :]  # (n_r, p, q, l)
     rTp = np.ascontiguousarray(rT.transpose(2, 1, 0))  # (p, j, i): BLAS wants contiguous
@@ -185,32 +195,49 @@ def _free_normal_equations(s: _State, E):
     return UtU - K.T @ K, g
 
 
+
+
+def _chain_norms(E, basis) -> np.ndarray:
+    """Per root the RMS norm of E's rows over its chain (a gauge factor per chain)."""
+    n = np.linalg.norm(E, axis=1) ** 2
+    out = np.empty(basis.m)
+    for c in np.unique(basis.chain):
+        sel = basis.chain == c
+        out[sel] = np.sqrt(n[sel].mean())
+    return out
+
+
 class _RootSet:
-    """The feasible roots ``lo <= r_p <= hi``, ``r_{p+1} <= (1 + gap) r_p`` in the
+    """The feasible roots ``lo <= r_p <= hi``, ``r_{p+1} <= (1 + gap_p) r_p`` in the
     parameters ``u_p = log(-r_p)`` (increasing), where every constraint is linear,
     ``C u >= d``: ``u_0 >= log(-hi)``, ``-u_{m-1} >= -log(-lo)``,
-    ``u_p - u_{p-1} >= log(1 + gap)``."""
+    ``u_p - u_{p-1} >= log(1 + gap_{p-1})``; the gap is 0 between chained roots."""
 
-    def __init__(self, m, lo, hi, gap):
-        self.m, self.lo, self.hi = m, lo, hi
-        self.a, self.b, self.G = np.log(-hi), np.log(-lo), np.log1p(gap)
+    def __init__(self, m, lo, hi, gap, chained=None):
+        self.m, self.lo, self.hi, self.gap = m, lo, hi, float(gap)
+        self.a, self.b = np.log(-hi), np.log(-lo)
         C = np.zeros((m + 1, m))
         C[0, 0] = 1.0
         C[1, m - 1] = -1.0
         for p in range(1, m):
             C[p + 1, p], C[p + 1, p - 1] = 1.0, -1.0
         self.C = C
-        self.d = np.r_[self.a, -self.b, np.full(m - 1, self.G)]
+        self.set_chained(np.zeros(max(m - 1, 0), dtype=bool) if chained is None else chained)
+
+    def set_chained(self, chained):
+        self.chained = np.asarray(chained, dtype=bool).copy()
+        self.G = np.where(self.chained, 0.0, np.log1p(self.gap))
+        self.d = np.r_[self.a, -self.b, self.G]
 
     def roots(self, u):
         return np.clip(-np.exp(u), self.lo, self.hi)
 
     def project(self, u):
-        """Euclidean projection onto the feasible set: with ``y_p = u_p - p G`` the set
-        is y nondecreasing within ``[a, b - (m - 1) G]``, whose projection is the
+        """Euclidean projection onto the feasible set: with ``y_p = u_p - sum_{l<p} G_l``
+        the set is y nondecreasing within ``[a, b - sum G]``, whose projection is the
         isotonic fit clipped to that interval."""
-        shift = self.G * np.arange(self.m)
-        y = np.clip(_isotonic(u - shift), self.a, self.b - (self.m - 1) * self.G)
+        shift = np.r_[0.0, np.cumsum(self.G)]
+        y = np.clip(_isotonic(u - shift), self.a, self.b - shift[-1])
         return y + shift
 
     def tight(self, u, tol=1e-9):
@@ -264,11 +291,12 @@ def _qp_step(cf, g, C, tight, active):
     return x, active
 
 
-def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
+def _levenberg_marquardt(problem, E, u, rs, max_iter, rtol):
     """Levenberg-Marquardt on the projected problem over E (and u, the root parameters,
-    when ``rs`` is a :class:`_RootSet`); damping by the gain ratio (Nielsen 1999)."""
+    when ``rs`` is a :class:`_RootSet`); damping by the gain ratio (Nielsen 1999).
+    ``problem.evaluate(u, E)`` gives the point (:class:`_State`)."""
     m = E.shape[0]
-    cur = evaluate(u, E)
+    cur = problem.evaluate(u, E)
     if cur is None:
         raise ValueError("variable projection: the starting E makes a row of D undetermined")
     steps, lam, nu, active = 0, 1e-3, 2.0, []
@@ -290,7 +318,7 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
                     x, active = _qp_step(cf, g, rs.C, tight, active)
                 E_new = E + x[: E.size].reshape(m, -1)
                 u_new = u if rs is None else rs.project(u + x[E.size:])
-                new = evaluate(u_new, E_new)
+                new = problem.evaluate(u_new, E_new)
             if new is not None and new.f < f:
                 pred = -(2.0 * g @ x + x @ JtJ @ x)  # model reduction of ||r||^2
                 rho = (f - new.f) / pred if pred > 0 else 0.0
@@ -303,20 +331,74 @@ def _levenberg_marquardt(evaluate, E, u, rs, max_iter, rtol):
                 return cur, E, u, steps
         gain = (f - new.f) / f
         u = u_new
-        # rows of E to unit norm, D and R rescaled: the same products, Q and residuals
-        norm = np.linalg.norm(E_new, axis=1)
+        # E's rows (per chain) to unit RMS norm, D rescaled: the same products
+        norm = _chain_norms(E_new, new.basis)
         E = E_new / norm[:, None]
-        cur = new._replace(D=new.D * norm, R=new.R / norm[None, None, :],
-                           con=None if new.con is None else new.con.rescaled(norm))
+        cur = new.rescaled(norm)
         steps += 1
         if gain < rtol:
             break
     return cur, E, u, steps
 
 
+class _FreeRoots:
+    """The projected problem with free roots: its evaluations and chains."""
+
+    def __init__(self, data, table, W, rc, rs, chained):
+        self.data, self.table, self.W, self.rc, self.rs = data, table, W, rc, rs
+        self.chained = np.asarray(chained, dtype=bool).copy()
+
+    def basis(self, u) -> LagBasis:
+        return LagBasis(self.rs.roots(u), self.chained)
+
+    def evaluate(self, u, E):
+        basis = self.basis(u)
+        ts = build_term_system(self.data, self.table, self.W, basis, derivative=True)
+        rows = RowSystem.unconstrained(ts) if self.rc is None else self.rc.system(ts)
+        return _solve(basis, ts.Psi, ts.dPsi, ts.b, E, rows)
+
+
+class _FixedRoots:
+    """The projected problem at fixed roots (a term system): E only."""
+
+    def __init__(self, ts, rc):
+        self.ts = ts
+        self.rows = RowSystem.unconstrained(ts) if rc is None else rc.system(ts)
+        self.PtP = ts.Psi.swapaxes(2, 3) @ ts.Psi  # the same at every step
+
+    def evaluate(self, u, E):
+        ts = self.ts
+        return _solve(ts.basis, ts.Psi, None, ts.b, E, self.rows, self.PtP)
+
+
+class Projection(NamedTuple):
+    """Result of :func:`refine_lags` and :func:`refine_lags_and_roots`.
+
+    Attributes
+    ----------
+    D : ndarray, shape (n_rows, m)
+    E : ndarray, shape (m, n_cols)
+        Rows of unit RMS norm per chain (the gauge is free; rebalance for reporting).
+    R : ndarray, shape (m,)
+        The roots, nearest zero first.
+    eps : float
+        The total error eps_t of (D, E, R): never above that of the start.
+    steps : int
+        Accepted steps.
+    chained : ndarray of bool, shape (m - 1,)
+        Chained neighbours (:class:`~msopt.fit.lags.LagBasis`).
+    """
+
+    D: np.ndarray
+    E: np.ndarray
+    R: np.ndarray
+    eps: float
+    steps: int
+    chained: np.ndarray
+
+
 def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
-                rtol: float = 1e-10, constraints: RowConstraints | None = None
-                ) -> tuple[np.ndarray, np.ndarray, float, int]:
+                rtol: float = 1e-10, constraints: RowConstraints | None = None) -> Projection:
     """Lower the total error of Eq. 30 over E with D eliminated (fixed roots).
 
     Parameters
@@ -335,91 +417,85 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
 
     Returns
     -------
-    D : ndarray, shape (n_rows, m)
-    E : ndarray, shape (m, n_cols)
-        Rows of unit norm (the gauge ``D S, S^-1 E`` is free; rebalance for reporting).
-    eps : float
-        The total error eps_t of (D, E): never above that of the starting E with its
-        least-squares D.
-    steps : int
-        Accepted steps.
+    Projection
+        D, E, the roots of the system, eps_t, the steps and the chains (those of the
+        system's basis).
     """
-    b, Psi = system.b, system.Psi
-    PtP = Psi.swapaxes(2, 3) @ Psi  # the same at every step
-    rows = constraints.system(system) if constraints is not None and constraints.n else None
-
-    def evaluate(u, E):
-        out, con = _solve(b, Psi, E, rows)
-        return None if out is None else _State(Psi, None, *out, PtP=PtP, con=con)
-
-    cur, E, _, steps = _levenberg_marquardt(evaluate, np.array(E, dtype=float), None, None,
+    problem = _FixedRoots(system, constraints)
+    cur, E, _, steps = _levenberg_marquardt(problem, np.array(E, dtype=float), None, None,
                                             max_iter, rtol)
-    return cur.D, E, float(np.sqrt(cur.f)), steps
+    return Projection(cur.D, E, system.basis.roots, float(np.sqrt(cur.f)), steps,
+                      system.basis.chained.copy())
 
 
 def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rtol=1e-10,
-                          constraints: RowConstraints | None = None):
+                          constraints: RowConstraints | None = None,
+                          chained=None) -> Projection:
     """Lower the total error of Eq. 30 over E and the roots, D eliminated.
 
     The projected problem of :func:`refine_lags` with the roots as further unknowns,
     in ``u = log(-r)`` (relative steps; the bounds and the minimum gap of
-    :class:`msopt.fit.NLPSettings` are linear there, and ``d Psi / d u_p = r_p
-    d Psi / d r_p``, :class:`~msopt.fit._terms.TermSystem`). Each Levenberg-Marquardt
-    step keeps the root constraints already met with equality that it would cross (an
-    active set) and is projected back onto the feasible roots; steps that do not lower
-    the error are refused.
+    :class:`msopt.fit.NLPSettings` are linear there, and ``d Psi / d u``,
+    :class:`~msopt.fit._terms.TermSystem`). Each Levenberg-Marquardt step keeps the
+    root constraints already met with equality that it would cross (an active set) and
+    is projected back onto the feasible roots; steps that do not lower the error are
+    refused. Chained roots (:class:`~msopt.fit.lags.LagBasis`, R bidiagonal between
+    them) are kept only in order: they may meet.
 
     Parameters
     ----------
     data, table, W
         The table, its resolved constraints and the weights.
     R : ndarray, shape (m,)
-        Starting roots inside ``bounds`` and ``gap``.
+        Starting roots inside ``bounds`` and ``gap`` (chained ones only in order).
     E : ndarray, shape (m, n_cols)
-        Starting E (rows in the order of R).
+        Starting E (rows in the order of R, in the representation of ``chained``).
     bounds : (float, float)
         ``(lo, hi)`` of the roots, ``lo < hi < 0``.
     gap : float
-        Minimum relative separation ``r_{p+1} <= (1 + gap) r_p``.
+        Minimum relative separation ``r_{p+1} <= (1 + gap) r_p`` of roots not chained.
     max_iter, rtol, constraints
         As for :func:`refine_lags`.
+    chained : array_like of bool, shape (m - 1,), optional
+        Chained neighbours (default none: R diagonal).
 
     Returns
     -------
-    D, E, R, eps, steps
-        As for :func:`refine_lags`, with the roots R sorted nearest zero first (and D,
-        E in that order).
+    Projection
+        With the roots sorted nearest zero first.
     """
     R = np.asarray(R, dtype=float).ravel()
     E = np.array(E, dtype=float)
     lo, hi = (float(x) for x in bounds)
+    m = R.size
+    ch = np.zeros(max(m - 1, 0), dtype=bool) if chained is None else \
+        np.asarray(chained, dtype=bool).copy()
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi < 0):
         raise ValueError(f"refine_lags_and_roots: bounds must satisfy lo < hi < 0, got "
                          f"({lo:g}, {hi:g})")
     if not (np.isfinite(gap) and gap >= 0):
         raise ValueError(f"refine_lags_and_roots: gap must be >= 0, got {gap!r}")
-    if E.shape != (R.size, data.n_cols):
+    if E.shape != (m, data.n_cols):
         raise ValueError(f"refine_lags_and_roots: E has shape {E.shape}, expected "
-                         f"({R.size}, {data.n_cols}) for {R.size} roots")
-    order = np.argsort(-R, kind="stable")
-    R, E = R[order], E[order]
+                         f"({m}, {data.n_cols}) for {m} roots")
+    if ch.size != max(m - 1, 0):
+        raise ValueError(f"refine_lags_and_roots: chained has {ch.size} entries, expected "
+                         f"{m - 1}")
+    if not ch.any():
+        order = np.argsort(-R, kind="stable")
+        R, E = R[order], E[order]
     slack = 1e-9 * np.abs(R)
+    gaps = np.where(ch, 0.0, gap)
     if (not np.all(np.isfinite(R)) or (R < lo - slack).any() or (R > hi + slack).any()
-            or (R[1:] > (1 + gap) * R[:-1] + slack[1:]).any()):
+            or (R[1:] > (1 + gaps) * R[:-1] + slack[1:]).any()):
         raise ValueError(f"refine_lags_and_roots: roots {R.tolist()} are not inside the "
                          f"bounds [{lo:g}, {hi:g}] with relative gap {gap:g}")
-    rs = _RootSet(R.size, lo, hi, float(gap))
-
-    use = constraints if constraints is not None and constraints.n else None
-
-    def evaluate(u, E):
-        roots = rs.roots(u)
-        sysR = build_term_system(data, table, W, roots, derivative=True)
-        out, con = _solve(sysR.b, sysR.Psi, E, None if use is None else use.system(sysR))
-        return None if out is None else _State(sysR.Psi, sysR.dPsi * roots, *out, con=con)
-
-    cur, E, u, steps = _levenberg_marquardt(evaluate, E, np.log(-R), rs, max_iter, rtol)
-    return cur.D, E, rs.roots(u), float(np.sqrt(cur.f)), steps
+    rs = _RootSet(m, lo, hi, float(gap), ch)
+    problem = _FreeRoots(data, table, W, constraints, rs, ch)
+    cur, E, u, steps = _levenberg_marquardt(problem, E, rs.project(np.log(-R)), rs,
+                                            max_iter, rtol)
+    return Projection(cur.D, E, rs.roots(u), float(np.sqrt(cur.f)), steps,
+                      problem.chained.copy())
 
 
 def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints | None = None):
@@ -432,8 +508,8 @@ def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints 
     ----------
     data, table, W
         The table, its resolved constraints and the weights.
-    R : ndarray, shape (m,)
-        The roots.
+    R : ndarray, shape (m,), or LagBasis
+        The roots (R diagonal) or the lag functions.
     D : ndarray, shape (n_rows, m)
     E : ndarray, shape (m, n_cols)
     constraints : RowConstraints, optional
@@ -445,12 +521,12 @@ def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints 
     eps : float
     """
     ts = build_term_system(data, table, W, R)
-    v = D[:, None, :] * E.T[None, :, :]
+    v = ts.basis.lag_coefficients(D, E)
     a = ts.coefficients(v)
     f = float(np.sum(ts.residual(v) ** 2))
     if constraints is not None and constraints.n:
-        rs = constraints.system(ts)
-        for i, delta in rs.deltas(ts, D, E).items():
+        rows = constraints.system(ts)
+        for i, delta in rows.deltas(ts.basis, D, E).items():
             a[i] += np.einsum("jab,jb->ja", ts.N[i], delta)
             f += float(np.einsum("ja,jab,jb->", delta, ts.Gz[i], delta))
     return a[..., 0], a[..., 1], a[..., 2], float(np.sqrt(f))
