@@ -113,6 +113,33 @@ def _parser() -> argparse.ArgumentParser:
     add_fit_arguments(c.add_argument_group("solver settings of the fits"), skip=SWEPT)
     c.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
     c.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+    rt = sub.add_parser(
+        "roots", parents=[common],
+        help="root-optimization study: fixed root-spacing rules against optimized roots",
+        description=(
+            "For each number of roots m: the NLP with the roots fixed at each spacing rule "
+            "(geometric -k_max geomspace(0.05, 1, m); paper -geomspace(0.04, 2) k_max; roger "
+            "-k_max/j; quadratic -1.7 k_max (i/(m+1))^2) against free roots from one start "
+            "and from --starts seeded starts; eps_t, roots, their constraints and the "
+            "sensitivity d eps_t / d log(-r) per root."
+        ),
+    )
+    rt.add_argument("--lags", type=_range, default=range(2, 13),
+                    help="range of root counts, e.g. 2:12 (inclusive) or 2,4,8 (default 2:12)")
+    rt.add_argument("--rules", default="geometric,paper,roger,quadratic",
+                    help="comma-separated spacing rules (default all four)")
+    rt.add_argument("--starts", type=int, default=8,
+                    help="seeded starts of the multi-start fits (default 8; 1: none)")
+    rt.add_argument("--seed", type=int, default=0, help="seed of the starts (default 0)")
+    rt.add_argument("--flutter", action="store_true",
+                    help="also the state-space flutter error of every fit against p-k on "
+                         "the table (the problem's structure, density and speed sweep)")
+    add_fit_arguments(rt.add_argument_group("solver settings of the fits"),
+                      skip=SWEPT + ("starts", "seed"))
+    rt.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
+    rt.add_argument("--out", help="write roots.json and roots.png to this directory "
+                                  "(replaced as a whole)")
+    rt.add_argument("--quiet", action="store_true", help="no progress output on stderr")
     fl = sub.add_parser(
         "flutter",
         help="flutter by the p-k method on the table or from the state-space model",
@@ -359,6 +386,102 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_roots(args) -> int:
+    from .roots import root_study
+
+    problem = _load(args)
+    cons = _constraints(args, problem)
+    rules = [r.strip() for r in args.rules.split(",") if r.strip()]
+    check = None
+    if args.flutter:
+        from .compare import FlutterCheck
+
+        if problem.structure is None or problem.rho is None or problem.velocities is None:
+            raise ValueError("--flutter needs a problem with structure, density and a "
+                             "velocity sweep")
+        check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
+    settings = given_args(args)
+    try:
+        spec_for(settings, "nlp")
+    except ValueError as exc:
+        raise ValueError(_flags(str(exc))) from None
+    show = _progress(args.quiet, "msopt roots")
+    res = root_study(
+        problem.aero, lags=args.lags, rules=rules, starts=args.starts, seed=args.seed,
+        constraints=cons, weighting=_weighting(args, problem), fit=settings,
+        flutter=check, jobs=args.jobs,
+        callback=lambda i, n, rows: show(
+            f"m = {rows[0].m} done ({i}/{n}): " + ", ".join(
+                f"{r.rule} {r.eps_total:.4g}" for r in rows)))
+    _progress_end(args.quiet)
+    out = res.to_dict()
+    out["source"] = str(args.source)
+    if args.out:
+        out["out"] = [str(p) for p in _write_roots(Path(args.out), res, out)]
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    cols = [*res.rules, "optimized"] + (["multistart"] if res.starts > 1 else [])
+    print(f"source {args.source}; weighting {args.weighting}; eps_t per rule "
+          f"(* not converged)")
+    print(f"{'m':>3} " + " ".join(f"{c:>11s}" for c in cols))
+    by = {(r.m, r.rule): r for r in res.rows}
+    for m in args.lags:
+        cells = [f"{by[(m, c)].eps_total:10.5f}{'' if by[(m, c)].success else '*':1s}"
+                 for c in cols]
+        print(f"{m:3d} " + " ".join(f"{c:>11s}" for c in cells))
+    print("optimized roots (one start): value, constraint it sits on, d eps_t / d log(-r)")
+    for r in res.table("optimized"):
+        parts = [f"{x:.4g} ({a}, {s:+.2g})" for x, a, s in
+                 zip(r.roots, r.root_activity, r.sensitivity, strict=True)]
+        print(f"{r.m:3d} " + "; ".join(parts))
+    if res.starts > 1:
+        for r in res.table("multistart"):
+            e = np.asarray(r.starts_eps)
+            print(f"{r.m:3d} {res.starts} starts: best {e.min():.5g}, median "
+                  f"{np.median(e):.5g}, worst {e.max():.5g}")
+    if check is not None:
+        print("state-space flutter speed error (%) against p-k")
+        for m in args.lags:
+            cells = []
+            for c in cols:
+                v = by[(m, c)].flutter_speed_pct
+                cells.append("-" if v is None else f"{v:+.3f}")
+            print(f"{m:3d} " + " ".join(f"{c:>11s}" for c in cells))
+    if args.out:
+        print(f"written {', '.join(out['out'])}")
+    print(f"wall time {res.wall_time_s:.1f} s")
+    return 0
+
+
+def _write_roots(target: Path, res, out) -> list[Path]:
+    """roots.json and roots.png written into a fresh directory next to ``target``, which
+    then replaces ``target`` as a whole (the previous one stays until the new one is
+    complete)."""
+    import shutil
+    import tempfile
+
+    from . import plotting
+
+    target = target.resolve()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
+    try:
+        (tmp / "roots.json").write_text(json.dumps(out, indent=2))
+        plotting.save(plotting.root_study_chart(res), tmp / "roots.png")
+        old = None
+        if target.exists():
+            old = target.with_name(f".{target.name}-old-{tmp.name[-8:]}")
+            target.rename(old)
+        tmp.rename(target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return [target / "roots.json", target / "roots.png"]
+
+
 def _cmd_flutter(args) -> int:
     from .fit import FitResult
     from .flutter import pk_flutter, statespace_flutter
@@ -515,7 +638,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
                         format="%(name)s: %(message)s")
     commands = {"problems": _cmd_problems, "fit": _cmd_fit, "compare": _cmd_compare,
-                "flutter": _cmd_flutter, "build": _cmd_build}
+                "roots": _cmd_roots, "flutter": _cmd_flutter, "build": _cmd_build}
     from .build import BuildError
 
     try:

@@ -11,7 +11,7 @@ import numpy as np
 
 __all__ = [
     "important_terms", "fit_curves", "column_errors", "vg_vf", "root_locus", "compare_chart",
-    "save", "speed_unit",
+    "root_study_chart", "save", "speed_unit",
 ]
 
 
@@ -280,6 +280,55 @@ def compare_chart(comparison, *, axes=None):
         ax.set_ylabel("|flutter speed error| against p-k (%), floor 1e-6")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def root_study_chart(study, *, axes=None):
+    """A root study (:func:`msopt.roots.root_study`): eps_t against m for each spacing
+    rule and for optimized roots (one start, and the best of the seeded starts with the
+    range of the others as a bar), and the optimized roots' magnitudes against m
+    (filled: free, open: on a bound or the minimum gap).
+
+    Parameters
+    ----------
+    study : RootStudy
+    axes : matplotlib Axes, optional
+        Two (default a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = _figure(1, 2, (12, 4.5), axes)
+    ax = axes[0, 0]
+    for rule in (*study.rules, "optimized"):
+        rows = study.table(rule)
+        if rows:
+            ax.semilogy([r.m for r in rows], [r.eps_total for r in rows],
+                        "o-" if rule == "optimized" else "s--", label=rule)
+    multi = study.table("multistart")
+    if multi:
+        m = np.array([r.m for r in multi])
+        best = np.array([r.eps_total for r in multi])
+        hi = np.array([max(r.starts_eps) for r in multi])
+        ax.errorbar(m + 0.1, best, yerr=[np.zeros_like(best), np.maximum(hi - best, 0.0)],
+                    fmt="k^",
+                    capsize=3, label=f"best of {study.starts} starts (bar: worst)")
+    ax.set_xlabel("roots m (lag states)")
+    ax.set_ylabel("eps_t (Eq. 30)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    for r in study.table("optimized"):
+        for root, act in zip(r.roots, r.root_activity or ["free"] * len(r.roots),
+                             strict=True):
+            free = act == "free"
+            ax.semilogy(r.m, -root, "o", color="C0", mfc="C0" if free else "none")
+    ax.set_xlabel("roots m")
+    ax.set_ylabel("|r| of the optimized roots")
+    ax.set_title("filled: free; open: on a bound or the minimum gap", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     return fig
 

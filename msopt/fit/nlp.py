@@ -949,8 +949,13 @@ def fit_nlp(
         if best["status"] == "Search_Direction_Becomes_Too_Small":
             msg += " at the warm start (no direction lowers eps_t: it is the optimum)"
         if "ipopt_eps" in best:
-            msg += (f"; its point (eps_t {best['ipopt_eps']:.6g}) was above the warm start's, "
-                    f"which is the result")
+            rel = (best["ipopt_eps"] - best["eps"]) / max(best["eps"], 1e-300)
+            if rel <= 1e-6:
+                msg += (f", the optimum confirmed (Ipopt's point and the warm start agree "
+                        f"to {rel:.1g} in eps_t)")
+            else:
+                msg += (f"; it converged to eps_t {best['ipopt_eps']:.6g}, above the warm "
+                        f"start's {best['eps']:.6g}, which is kept as the result")
     elif not best["feasible"]:
         msg = (
             f"Ipopt status {best['status']}: no feasible point found (largest constraint "

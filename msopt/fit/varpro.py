@@ -43,7 +43,8 @@ from ._rowcon import RowConstraints, RowSystem, rows_normal_equations, solve_row
 from ._terms import TermSystem, build_term_system
 from .lags import LagBasis
 
-__all__ = ["refine_lags", "refine_lags_and_roots", "projected_coefficients"]
+__all__ = ["refine_lags", "refine_lags_and_roots", "projected_coefficients", "Projection",
+           "root_sensitivity"]
 
 
 class _State(NamedTuple):
@@ -530,3 +531,32 @@ def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints 
             a[i] += np.einsum("jab,jb->ja", ts.N[i], delta)
             f += float(np.einsum("ja,jab,jb->", delta, ts.Gz[i], delta))
     return a[..., 0], a[..., 1], a[..., 2], float(np.sqrt(f))
+
+
+def root_sensitivity(data, table, W, R, E) -> np.ndarray:
+    """``d eps_t / d log(-r_p)`` of the projected error at roots R and lag matrix E
+    (D re-solved, which changes nothing at a fit's own D): zero for a free root at an
+    optimum, the multiplier of its constraint for a root on a bound or gap.
+
+    Parameters
+    ----------
+    data, table, W
+        The table, its resolved constraints and the weights.
+    R : ndarray, shape (m,)
+        The roots (R diagonal).
+    E : ndarray, shape (m, n_cols)
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        In the units of eps_t per unit relative change of each root.
+    """
+    R = np.asarray(R, dtype=float)
+    E = np.asarray(E, dtype=float)
+    basis = LagBasis(R)
+    ts = build_term_system(data, table, W, basis, derivative=True)
+    st = _solve(basis, ts.Psi, ts.dPsi, ts.b, E, RowSystem.unconstrained(ts))
+    if st is None:
+        return np.full(R.size, np.nan)
+    _, g = _normal_equations(st, E)
+    return g[E.size:] / max(np.sqrt(st.f), 1e-300)  # d sqrt(f) / du = (J^T r) / sqrt(f)
