@@ -14,9 +14,13 @@
 (e) free-root NLP at m = 8 and 12 on the fighter and the transport (real DLM tables):
     status, time, eps_t, without and with the variable-projection warm start;
 (f) roll wing, m = 6, the problem file with physical weights (V = 5400 in/s, min_gain
-    0.001) against the same with normalized weights: build times, status, flutter errors.
+    0.001) against the same with normalized weights: build times, status, flutter errors;
+(g) flutter-preserving fits (every p-k crossing of the problem's sweep kept) against the
+    free fit of the same m, the same run: HA145B m = 6, fighter m = 12, transport m = 8
+    and 12 (targets: time ratio <= 2, eps_t ratio <= 1.15); the preserving fit's model
+    stable at the first speed and its state-space flutter against p-k.
 
-Run: ``python benchmarks/bench_fit.py [a|b|c|d|e|f ...]`` (all by default).
+Run: ``python benchmarks/bench_fit.py [a|b|c|d|e|f|g ...]`` (all by default).
 """
 
 from __future__ import annotations
@@ -213,12 +217,42 @@ def bench_f():
           f"{out['physical'] / out['normalized']:.2f}")
 
 
+def bench_g():
+    import problems
+    from msopt.fit import PreserveFlutter, fit_nlp
+    from msopt.flutter import compare_flutter, pk_flutter, statespace_flutter
+
+    print("(g) preserve-flutter (all crossings) against free fits, free roots, one start")
+    print(f"{'problem':>10} {'m':>3} {'points':>6} {'free s':>7} {'keep s':>7} {'ratio':>6} "
+          f"{'eps free':>9} {'eps keep':>9} {'ratio':>6} {'status':>16} {'stable':>6} "
+          f"{'ss-pk %':>9}")
+    for name, m in (("ha145b", 6), ("fighter", 12), ("transport", 8), ("transport", 12)):
+        p = problems.load(name)
+        pk = pk_flutter(p.aero, p.structure, p.rho, p.velocities)
+        keep = PreserveFlutter(p.structure, p.rho, p.velocities).points_of(pk)
+        kw = dict(lags=m, constraints=p.constraints, free_roots=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            t = time.perf_counter()
+            free = fit_nlp(p.aero, **kw)
+            t_free = time.perf_counter() - t
+            t = time.perf_counter()
+            fit = fit_nlp(p.aero, **kw, extra=keep)
+            t_keep = time.perf_counter() - t
+            ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=p.velocities)
+        e = compare_flutter(ss.first(), pk.first())
+        print(f"{name:>10} {m:3d} {len(keep):6d} {t_free:7.2f} {t_keep:7.2f} "
+              f"{t_keep / t_free:6.2f} {free.eps_total:9.5f} {fit.eps_total:9.5f} "
+              f"{fit.eps_total / free.eps_total:6.3f} {fit.solver_status:>16} "
+              f"{'yes' if not ss.unstable_at_start else 'no':>6} {e.speed_pct:+9.1e}")
+
+
 if __name__ == "__main__":
     if len(sys.argv) > 2 and sys.argv[1] == "_c":
         _one_c(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 0)
         sys.exit(0)
-    which = sys.argv[1:] or ["a", "b", "c", "d", "e", "f"]
+    which = sys.argv[1:] or ["a", "b", "c", "d", "e", "f", "g"]
     for w in which:
         {"a": bench_a, "b": bench_b, "c": bench_c, "d": bench_d, "e": bench_e,
-         "f": bench_f}[w]()
+         "f": bench_f, "g": bench_g}[w]()
         print()

@@ -37,7 +37,8 @@ from ..aero import AeroData
 from ..constraints import ConstraintTable
 from .lags import LagBasis
 
-__all__ = ["TermSystem", "build_term_system", "lag_basis", "lag_basis_derivative"]
+__all__ = ["TermSystem", "TermReducer", "build_term_system", "lag_basis",
+           "lag_basis_derivative"]
 
 
 def lag_basis(k: np.ndarray, roots: np.ndarray) -> np.ndarray:
@@ -139,94 +140,120 @@ def build_term_system(
     R diagonal; or a :class:`~msopt.fit.lags.LagBasis`, one column per lag function);
     with ``derivative`` also ``dPsi`` and ``dGamma``, the derivatives of their columns
     by the roots' ``u = log(-r)`` (the reduction is linear in the lag basis and the
-    constraint rows)."""
-    basis = roots if isinstance(roots, LagBasis) else LagBasis(np.asarray(roots, dtype=float))
-    roots = basis.roots
-    n_k, n_r, n_c = data.Q.shape
-    m = basis.n_f
-    L = 2 * n_k
-    Z = coefficient_basis(data.k)
-    # with the derivative the reduction runs once on the lag basis and its root
-    # derivative side by side, split at the end
-    Phi = basis.rows(data.k)
-    if derivative:
-        Phi = np.hstack([Phi, basis.rows_du(data.k)])
-    n_v = Phi.shape[1]
-    n_d = n_v - m
-    y = np.concatenate([data.Q.real, data.Q.imag], axis=0).transpose(1, 2, 0)  # (n_r,n_c,L)
-    w = np.concatenate([W, W], axis=0).transpose(1, 2, 0)
-    b = np.empty((n_r, n_c, L))
-    Psi = np.empty((n_r, n_c, L, m))
-    alpha = np.empty((n_r, n_c, 3))
-    Gamma = np.empty((n_r, n_c, 3, m))
-    dPsi = np.empty((n_r, n_c, L, n_d)) if derivative else None
-    dGamma = np.empty((n_r, n_c, 3, n_d)) if derivative else None
-    Nall = np.zeros((n_r, n_c, 3, 3))
-    Gz = np.zeros((n_r, n_c, 3, 3))
-    slope_row = basis.slope()  # the slope constraint's lag row, and its root derivative
-    if derivative:
-        slope_row = np.r_[slope_row, basis.slope_du()]
-    sig = table.signature()
-    for code in np.unique(sig):
-        sel = sig == code
-        i0, j0 = np.argwhere(sel)[0]
-        rows = table.rows(i0, j0)
-        H = np.zeros((len(rows), 3))
-        Hv = np.zeros((len(rows), n_v))
-        data_rows = []
-        for r, (kind, idx) in enumerate(rows):
-            if kind == "a2":
-                H[r, 2] = 1.0
-                data_rows.append(None)
-            elif kind == "a0":  # A0 = a0_target
-                H[r, 0] = 1.0
-                data_rows.append(table.a0_target)
-            elif kind == "slope":  # A1 - sum_p v_p / r_p = slope_target
-                H[r, 1] = 1.0
-                Hv[r] = slope_row
-                data_rows.append(table.slope_target)
+    constraint rows). :class:`TermReducer` does the same for many roots of one table."""
+    return TermReducer(data, table, W).system(roots, derivative=derivative)
+
+
+class TermReducer:
+    """The reduction of :func:`build_term_system` for one table, its constraints and
+    weights: the parts that do not depend on the roots (per constraint structure: the
+    constraint matrix, its pseudo-inverse and null space, the weighted free coefficient
+    basis and its pseudo-inverse, the reduced data b and the constant part of the
+    coefficients) are computed once, :meth:`system` adds the lag basis."""
+
+    def __init__(self, data: AeroData, table: ConstraintTable, W: np.ndarray):
+        self.data = data
+        n_k, n_r, n_c = data.Q.shape
+        self.shape = (n_r, n_c, 2 * n_k)
+        Z = coefficient_basis(data.k)
+        self.Z = Z
+        y = np.concatenate([data.Q.real, data.Q.imag], axis=0).transpose(1, 2, 0)
+        w = np.concatenate([W, W], axis=0).transpose(1, 2, 0)
+        self.b = np.empty((n_r, n_c, 2 * n_k))
+        self.alpha = np.empty((n_r, n_c, 3))
+        self.N = np.zeros((n_r, n_c, 3, 3))
+        self.Gz = np.zeros((n_r, n_c, 3, 3))
+        self.groups = []
+        sig = table.signature()
+        for code in np.unique(sig):
+            sel = sig == code
+            i0, j0 = np.argwhere(sel)[0]
+            rows = table.rows(i0, j0)
+            H = np.zeros((len(rows), 3))
+            lag_rows = []  # (constraint row, "slope" or the basis row index)
+            data_rows = []
+            for r, (kind, idx) in enumerate(rows):
+                if kind == "a2":
+                    H[r, 2] = 1.0
+                    data_rows.append(None)
+                elif kind == "a0":  # A0 = a0_target
+                    H[r, 0] = 1.0
+                    data_rows.append(table.a0_target)
+                elif kind == "slope":  # A1 + sum_f slope_f v_f = slope_target
+                    H[r, 1] = 1.0
+                    lag_rows.append((r, "slope"))
+                    data_rows.append(table.slope_target)
+                else:
+                    row = idx if kind == "re" else n_k + idx
+                    H[r] = Z[row]
+                    lag_rows.append((r, row))
+                    data_rows.append(row)
+            ys, ws = y[sel], w[sel]
+            T = ys.shape[0]
+            c = np.zeros((T, len(rows)))
+            for r, row in enumerate(data_rows):
+                if isinstance(row, np.ndarray):
+                    c[:, r] = row[sel]
+                elif row is not None:
+                    c[:, r] = ys[:, row]
+            if rows:
+                Hp = _clean(np.linalg.pinv(H))  # (3, n_con)
+                N = _clean(null_space(H))  # (3, p); exact zeros keep A2 = 0 exact
             else:
-                row = idx if kind == "re" else n_k + idx
-                H[r] = Z[row]
-                Hv[r] = Phi[row]
-                data_rows.append(row)
-        ys = y[sel]  # (T, L)
-        ws = w[sel]
-        T = ys.shape[0]
-        c = np.zeros((T, len(rows)))
-        for r, row in enumerate(data_rows):
-            if isinstance(row, np.ndarray):
-                c[:, r] = row[sel]
-            elif row is not None:
-                c[:, r] = ys[:, row]
-        if rows:
-            Hp = _clean(np.linalg.pinv(H))  # (3, n_con)
-            N = _clean(null_space(H))  # (3, p); exact zeros keep A2 = 0 exact
-        else:
-            Hp = np.zeros((3, 0))
-            N = np.eye(3)
-        y1 = ws * (ys - c @ (Z @ Hp).T)  # (T, L)
-        Phi1 = ws[:, :, None] * (Phi - Z @ Hp @ Hv)[None]  # (T, L, n_v)
-        a_part = c @ Hp.T  # (T, 3)
-        G_part = np.broadcast_to(-(Hp @ Hv), (T, 3, n_v))
-        p = N.shape[1]
-        Nall[sel, :, :p] = N
-        if p:
-            Z2 = ws[:, :, None] * (Z @ N)[None]  # (T, L, p)
-            Z2p = np.linalg.pinv(Z2, rcond=1e-12)  # (T, p, L)
-            z_y = np.einsum("tpl,tl->tp", Z2p, y1)
-            z_P = np.einsum("tpl,tlm->tpm", Z2p, Phi1)
-            y1 = y1 - np.einsum("tlp,tp->tl", Z2, z_y)
-            Phi1 = Phi1 - np.einsum("tlp,tpm->tlm", Z2, z_P)
-            a_part = a_part + z_y @ N.T
-            G_part = G_part - np.einsum("ap,tpm->tam", N, z_P)
-            Gz[sel, :p, :p] = np.einsum("tlp,tlq->tpq", Z2, Z2)
-        b[sel] = y1
-        Psi[sel] = Phi1[..., :m]
-        alpha[sel] = a_part
-        Gamma[sel] = G_part[..., :m]
+                Hp = np.zeros((3, 0))
+                N = np.eye(3)
+            y1 = ws * (ys - c @ (Z @ Hp).T)  # (T, L)
+            a_part = c @ Hp.T  # (T, 3)
+            p = N.shape[1]
+            self.N[sel, :, :p] = N
+            Z2 = Z2p = None
+            if p:
+                Z2 = ws[:, :, None] * (Z @ N)[None]  # (T, L, p)
+                Z2p = np.linalg.pinv(Z2, rcond=1e-12)  # (T, p, L)
+                z_y = np.einsum("tpl,tl->tp", Z2p, y1)
+                y1 = y1 - np.einsum("tlp,tp->tl", Z2, z_y)
+                a_part = a_part + z_y @ N.T
+                self.Gz[sel, :p, :p] = np.einsum("tlp,tlq->tpq", Z2, Z2)
+            self.b[sel] = y1
+            self.alpha[sel] = a_part
+            self.groups.append((sel, len(rows), lag_rows, Hp, N, ws, Z2, Z2p))
+
+    def system(self, roots, *, derivative: bool = False) -> TermSystem:
+        """The :class:`TermSystem` at these roots (an array, or a LagBasis)."""
+        basis = roots if isinstance(roots, LagBasis) else \
+            LagBasis(np.asarray(roots, dtype=float))
+        n_r, n_c, L = self.shape
+        Z = self.Z
+        m = basis.n_f
+        # with the derivative the reduction runs once on the lag basis and its root
+        # derivative side by side, split at the end
+        Phi = basis.rows(self.data.k)
+        slope_row = basis.slope()  # the slope constraint's lag row
         if derivative:
-            dPsi[sel] = Phi1[..., m:]
-            dGamma[sel] = G_part[..., m:]
-    return TermSystem(b=b, Psi=Psi, alpha=alpha, Gamma=Gamma, roots=roots, N=Nall, Gz=Gz,
-                      dPsi=dPsi, dGamma=dGamma, basis=basis)
+            Phi = np.hstack([Phi, basis.rows_du(self.data.k)])
+            slope_row = np.r_[slope_row, basis.slope_du()]
+        n_v = Phi.shape[1]
+        n_d = n_v - m
+        Psi = np.empty((n_r, n_c, L, m))
+        Gamma = np.empty((n_r, n_c, 3, m))
+        dPsi = np.empty((n_r, n_c, L, n_d)) if derivative else None
+        dGamma = np.empty((n_r, n_c, 3, n_d)) if derivative else None
+        for sel, n_con, lag_rows, Hp, N, ws, Z2, Z2p in self.groups:
+            Hv = np.zeros((n_con, n_v))
+            for r, row in lag_rows:
+                Hv[r] = slope_row if isinstance(row, str) else Phi[row]
+            T = ws.shape[0]
+            Phi1 = ws[:, :, None] * (Phi - Z @ Hp @ Hv)[None]  # (T, L, n_v)
+            G_part = np.broadcast_to(-(Hp @ Hv), (T, 3, n_v))
+            if Z2 is not None:
+                z_P = np.einsum("tpl,tlm->tpm", Z2p, Phi1)
+                Phi1 = Phi1 - np.einsum("tlp,tpm->tlm", Z2, z_P)
+                G_part = G_part - np.einsum("ap,tpm->tam", N, z_P)
+            Psi[sel] = Phi1[..., :m]
+            Gamma[sel] = G_part[..., :m]
+            if derivative:
+                dPsi[sel] = Phi1[..., m:]
+                dGamma[sel] = G_part[..., m:]
+        return TermSystem(b=self.b, Psi=Psi, alpha=self.alpha, Gamma=Gamma,
+                          roots=basis.roots, N=self.N, Gz=self.Gz, dPsi=dPsi,
+                          dGamma=dGamma, basis=basis)

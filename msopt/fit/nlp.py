@@ -1032,24 +1032,21 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=()):
 
 
 def _projected_constrained(data, table, W, ws, max_iter, free, linear):
-    """:func:`_projected` with linear extra constraints, met exactly at every step.
-
-    Two continuations, the better kept: from the projection's optimum without the
-    extra constraints, and from the ALS point ``ws`` with at most twice the first one's
-    steps (neither leads to the lower optimum on every table: HA145B m = 4 with both
-    flutter points, eps_t 0.2375 against 0.2041; m = 6, 0.1046 against 0.1064). The ALS
-    point, which does not meet them, is returned when neither can start (e.g. more exact
-    constraints on a row than lag states)."""
+    """:func:`_projected` with linear extra constraints, met exactly at every step: the
+    projection without them first, then its optimum continued into the constraints (a
+    preserving fit is the free fit moved to the nearest point that keeps the flutter
+    points: HA145B m = 6 with both points, 1.26 s against the free fit's 0.39 s;
+    another continuation, from the ALS point, reaches lower optima on some tables,
+    HA145B m = 4 eps_t 0.2041 against 0.2375, and higher ones on others, m = 6 0.1064
+    against 0.1046, at two to four times the cost: seeded starts are the way to
+    search). The ALS point, which does not meet the constraints, is returned when the
+    continuation cannot start (e.g. more exact constraints on a row than lag states)."""
     rc = RowConstraints(linear)
     free_ws, _ = _projected(data, table, W, ws, max_iter, free)
     a = _constrained_from(data, table, W, free_ws.R, free_ws.E, free, rc, max_iter)
-    cap = max_iter if a is None else min(max_iter, max(2 * a[2], 50))
-    b = _constrained_from(data, table, W, ws.R, ws.E, free, rc, cap)
-    done = [x for x in (a, b) if x is not None]
-    if not done:
+    if a is None:
         return ws, False
-    point, stopped, _ = min(done, key=lambda x: x[0].eps_total)
-    return point, stopped
+    return a[0], a[1]
 
 
 def _constrained_from(data, table, W, R, E, free, rc, max_iter, rounds=8):

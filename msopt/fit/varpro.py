@@ -40,7 +40,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
 from ._rowcon import RowConstraints, RowSystem, rows_normal_equations, solve_rows
-from ._terms import TermSystem, build_term_system
+from ._terms import TermReducer, TermSystem, build_term_system
 from .lags import LagBasis
 
 __all__ = ["refine_lags", "refine_lags_and_roots", "projected_coefficients", "Projection",
@@ -346,7 +346,8 @@ class _FreeRoots:
     """The projected problem with free roots: its evaluations and chains."""
 
     def __init__(self, data, table, W, rc, rs, chained):
-        self.data, self.table, self.W, self.rc, self.rs = data, table, W, rc, rs
+        self.reducer = TermReducer(data, table, W)
+        self.rc, self.rs = rc, rs
         self.chained = np.asarray(chained, dtype=bool).copy()
 
     def basis(self, u) -> LagBasis:
@@ -354,7 +355,7 @@ class _FreeRoots:
 
     def evaluate(self, u, E):
         basis = self.basis(u)
-        ts = build_term_system(self.data, self.table, self.W, basis, derivative=True)
+        ts = self.reducer.system(basis, derivative=True)
         rows = RowSystem.unconstrained(ts) if self.rc is None else self.rc.system(ts)
         return _solve(basis, ts.Psi, ts.dPsi, ts.b, E, rows)
 
