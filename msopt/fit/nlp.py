@@ -215,6 +215,11 @@ def _gap(settings) -> float:
 # inequality constraints, and a barrier parameter that starts near its final value
 _WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "slack_bound_push": 1e-9,
                  "slack_bound_frac": 1e-9, "mu_init": 1e-9}
+# Ipopt's iterations from a projected optimum: it confirms one in 3 to 25 on the bundled
+# tables; where it cannot (nearly dependent constraints: the transport's flutter point at
+# k = 0.1508 beside its match point k_f = k_g = 0.15, steps of 21 cut to 1e-5 by the line
+# search, 3000 iterations and 336 s) the projected point is kept and the fit says why
+WARM_MAX_ITER = 60
 
 
 def _lin(mask: np.ndarray) -> list[int]:
@@ -463,7 +468,7 @@ class _Builder:
                 "ipopt.print_level": int(s.print_level),
                 "ipopt.sb": "yes",
                 "ipopt.linear_solver": "mumps",
-                "ipopt.max_iter": int(s.max_iter),
+                "ipopt.max_iter": int(min(s.max_iter, WARM_MAX_ITER) if warm else s.max_iter),
                 "ipopt.tol": float(s.tol),
                 "ipopt.hessian_approximation": "exact",
                 "ipopt.honor_original_bounds": "yes",
@@ -924,7 +929,7 @@ def fit_nlp(
                  status)
         cand = {"x": x, "eps": eps, "ok": converged, "feasible": feasible, "status": status,
                 "stats": stats, "ws": ws, "ws_feasible": ws_feasible, "extra_v": extra_v,
-                "viol": viol, "start": s_idx}
+                "viol": viol, "start": s_idx, "projected": at_optimum}
         # the warm start is a candidate too: the result is never worse than it
         if ws_feasible and (not feasible or eps > ws.eps_total):
             cand.update(x=x0, eps=float(ws.eps_total), feasible=True, viol=ws_viol,
@@ -938,7 +943,16 @@ def fit_nlp(
     order = np.argsort(-R, kind="stable")
     D, E, R = D[:, order], E[order], R[order]
     st = best["stats"]
-    if best.get("fell_back"):
+    if not best["ok"] and best["projected"] and best["feasible"]:
+        msg = (
+            f"Ipopt status {best['status']}: it did not confirm the projected optimum "
+            f"within {min(settings.max_iter, WARM_MAX_ITER)} iterations; the result is the "
+            f"best feasible point, eps_t {best['eps']:.6g}, where no projection step lowers "
+            f"eps_t. Hint: nearly dependent constraints make Ipopt's steps ill-conditioned "
+            f"(e.g. a flutter point at a k next to a match point k_f, k_g: move the match "
+            f"point or drop one of the two)"
+        )
+    elif best.get("fell_back"):
         msg = (
             f"Ipopt status {best['status']}: its point was infeasible or worse than the warm "
             f"start; the result is the warm start. Hint: raise NLPSettings.max_iter, try "
