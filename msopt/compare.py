@@ -88,6 +88,37 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
         p.join(timeout=2.0)
 
 
+def run_per_m(task, data, lags, args, *, executor=None, jobs=None, callback=None) -> list:
+    """``task(data, m, *args)`` for every m of ``lags`` on an executor (default a process
+    pool of ``jobs`` workers, one task in this process at a time for ``jobs=1``), the
+    rows in the order of ``lags``; ``callback(i, n, rows)`` as each m is done. Ctrl-C
+    ends a pool of its own at once."""
+    own = executor is None
+    if own:
+        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(lags))
+        executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
+    try:
+        if isinstance(executor, SerialExecutor):  # one at a time, so progress shows each m
+            futures = (executor.submit(task, data, m, *args) for m in lags)
+        else:
+            futures = [executor.submit(task, data, m, *args) for m in lags]
+        rows = []
+        for i, f in enumerate(futures):
+            done = f.result()
+            rows.extend(done)
+            if callback is not None:
+                callback(i + 1, len(lags), done)
+    except KeyboardInterrupt:
+        if own and isinstance(executor, ProcessPoolExecutor):
+            _stop_pool(executor)
+            own = False
+        raise
+    finally:
+        if own:
+            executor.shutdown()
+    return rows
+
+
 def _flutter_errors(res, check, baseline):
     """State-space flutter errors (%) of a fit against the p-k baseline point, and
     ``stable_start``: False when the model has a root unstable at the first speed of the
@@ -355,30 +386,9 @@ def compare(
     fit = {k: v for k, v in settings_of(fit).items() if k not in SWEPT}
     spec_for(fit, "nlp")  # bad names or values fail here, before any work
     t0 = time.perf_counter()
-    own = executor is None
-    if own:
-        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(lags))
-        executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
-    try:
-        args = (constraints, weighting, fit, tuple(methods), flutter, baseline, tuple(keep))
-        if isinstance(executor, SerialExecutor):  # one at a time, so progress shows each m
-            futures = (executor.submit(_compare_one, data, m, *args) for m in lags)
-        else:
-            futures = [executor.submit(_compare_one, data, m, *args) for m in lags]
-        rows = []
-        for i, f in enumerate(futures):
-            done = f.result()
-            rows.extend(done)
-            if callback is not None:
-                callback(i + 1, len(lags), done)
-    except KeyboardInterrupt:
-        if own and isinstance(executor, ProcessPoolExecutor):
-            _stop_pool(executor)
-            own = False
-        raise
-    finally:
-        if own:
-            executor.shutdown()
+    args = (constraints, weighting, fit, tuple(methods), flutter, baseline, tuple(keep))
+    rows = run_per_m(_compare_one, data, lags, args, executor=executor, jobs=jobs,
+                     callback=callback)
     order = {mth: i for i, mth in enumerate(METHODS)}
     rows.sort(key=lambda r: (r.m, order[r.method]))
     needed = {}

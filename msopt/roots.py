@@ -23,18 +23,16 @@ the state-space flutter errors against p-k on the table. Each m is one task on a
 
 from __future__ import annotations
 
-import os
 import time
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._records import Record
 from .aero import AeroData, Problem
-from .compare import FlutterCheck, SerialExecutor, _flutter_errors, _stop_pool
+from .compare import FlutterCheck, _flutter_errors, run_per_m
 from .spec import SWEPT, run_fit, settings_of, spec_for
 
 __all__ = ["RULES", "spacing_rule", "root_study", "RootStudy", "RootStudyRow"]
@@ -295,31 +293,10 @@ def root_study(
         if baseline is None:
             raise ValueError("the flutter check has no p-k flutter point in its sweep")
     t0 = time.perf_counter()
-    own = executor is None
-    if own:
-        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(lags))
-        executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
     args = (constraints, weighting, fit, tuple(rules), int(starts), int(seed), flutter,
             baseline)
-    try:
-        if isinstance(executor, SerialExecutor):
-            futures = (executor.submit(_study_one, data, m, *args) for m in lags)
-        else:
-            futures = [executor.submit(_study_one, data, m, *args) for m in lags]
-        rows = []
-        for i, f in enumerate(futures):
-            done = f.result()
-            rows.extend(done)
-            if callback is not None:
-                callback(i + 1, len(lags), done)
-    except KeyboardInterrupt:
-        if own and isinstance(executor, ProcessPoolExecutor):
-            _stop_pool(executor)
-            own = False
-        raise
-    finally:
-        if own:
-            executor.shutdown()
+    rows = run_per_m(_study_one, data, lags, args, executor=executor, jobs=jobs,
+                     callback=callback)
     order = {r: i for i, r in enumerate((*RULES, "optimized", "multistart"))}
     rows.sort(key=lambda r: (r.m, order[r.rule]))
     return RootStudy(rows=rows, starts=int(starts), seed=int(seed),
