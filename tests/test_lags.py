@@ -72,18 +72,6 @@ def test_root_derivatives_match_central_differences():
         (vp, sp), (vm, sm) = _chain_values(up, f, b), _chain_values(dn, f, b)
         np.testing.assert_allclose((vp - vm) / (2 * h), d[:, n], atol=1e-9)
         assert (sp - sm) / (2 * h) == pytest.approx(sd[n], rel=1e-7, abs=1e-8 * abs(sp))
-    F, L1, L2, d2 = b.rows_du2(K)
-    for n, (f, a, c) in enumerate(zip(F, L1, L2, strict=True)):
-        col = np.flatnonzero((b.dep_f == f) & (b.dep_l == a))[0]
-        up, dn = u.copy(), u.copy()
-        up[c] += h
-        dn[c] -= h
-        fd = (LagBasis(-np.exp(up), CH6).rows_du(K)[:, col]
-              - LagBasis(-np.exp(dn), CH6).rows_du(K)[:, col]) / (2 * h) \
-            if np.all(np.diff(up)[CH6] <= 0) and np.all(np.diff(dn)[CH6] <= 0) else None
-        if fd is None:  # perturbing one of two equal chained roots leaves the order
-            continue
-        np.testing.assert_allclose(fd, d2[:, n], atol=1e-8)
 
 
 def test_chaining_two_roots_changes_nothing_but_the_representation():

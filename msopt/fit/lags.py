@@ -141,29 +141,6 @@ class LagBasis:
         d = B * (0.5 * self._nc[None, :] + rl / (s - rl))
         return np.vstack([d.real, d.imag])
 
-    def rows_du2(self, k):
-        """Second derivatives of :meth:`rows` by pairs of the roots a function depends
-        on: ``(f, l, l2, rows)`` with rows of shape (2 n_k, n), one column per
-        (function, root, root) triple with ``l <= l2``."""
-        k = np.asarray(k, dtype=float)
-        s = 1j * k[:, None]
-        B = self.values(1j * k)
-        F, L1, L2 = [], [], []
-        for f, (p, q) in enumerate(zip(self.pf, self.qf, strict=True)):
-            for a in range(p, q + 1):
-                for b in range(a, q + 1):
-                    F.append(f)
-                    L1.append(a)
-                    L2.append(b)
-        F, L1, L2 = np.array(F), np.array(L1), np.array(L2)
-        nc1 = (L1 > self.pf[F]).astype(float) + (L1 < self.qf[F])
-        nc2 = (L2 > self.pf[F]).astype(float) + (L2 < self.qf[F])
-        r1, r2 = self.roots[L1][None, :], self.roots[L2][None, :]
-        g1 = 0.5 * nc1[None, :] + r1 / (s - r1)
-        g2 = 0.5 * nc2[None, :] + r2 / (s - r2)
-        d = B[:, F] * (g1 * g2 + (L1 == L2)[None, :] * (r1 * s / (s - r1) ** 2))
-        return F, L1, L2, np.vstack([d.real, d.imag])
-
     def slope(self) -> np.ndarray:
         """``dB_f/ds`` at s = 0, shape (n_f,) (``-1/r_p`` for a diagonal R)."""
         out = np.empty(self.n_f)

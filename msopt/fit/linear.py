@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .lags import LagBasis
+
 __all__ = ["LinearRows", "KINDS", "basis_rows"]
 
 KINDS = ("re", "im", "slope", "a2", "a1")
@@ -141,8 +143,6 @@ class LinearRows:
     def values(self, A0, A1, A2, D, E, R) -> np.ndarray:
         """The constrained values at the approximation's matrices (R: the roots of a
         diagonal R, or a :class:`~msopt.fit.lags.LagBasis`), shape (n_con,)."""
-        from .lags import LagBasis
-
         basis = R if isinstance(R, LagBasis) else LagBasis(np.asarray(R, dtype=float))
         D, E = np.asarray(D, dtype=float), np.asarray(E, dtype=float)
         A = np.stack([np.asarray(A0), np.asarray(A1), np.asarray(A2)], axis=-1)
@@ -188,8 +188,6 @@ def basis_rows(kind, k, roots, derivative: bool = False):
     dphi : ndarray, shape (n, n_dep)
         Only with ``derivative``.
     """
-    from .lags import LagBasis
-
     basis = roots if isinstance(roots, LagBasis) else LagBasis(np.asarray(roots, dtype=float))
     kind = np.asarray(kind, dtype=np.int64).ravel()
     k = np.asarray(k, dtype=float).ravel()

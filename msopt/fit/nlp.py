@@ -103,18 +103,20 @@ class NLPSettings:
         barrier parameter of 1e-9, Jacobi-scaled variables): it confirms it in a few
         iterations. Default 1000 (the fighter and the transport at m = 12, gap 0.35,
         need 376 and 292 steps from ALS; the 100 x 100 x 20-k table at fixed roots 82);
-        0 turns it off (Ipopt from the ALS warm start). Not applied with ``extra``
-        constraints, which the projection does not know. It can end in another local
+        0 turns it off (Ipopt from the ALS warm start). Extra constraints that encode
+        themselves as :class:`~msopt.fit.linear.LinearRows` (every built-in one) are met
+        exactly at every step of it (:mod:`msopt.fit._rowcon`); a :class:`Custom` one is
+        left to Ipopt, started from there. It can end in another local
         optimum than Ipopt from ALS: the fighter at m = 10 (kf = kg = 0.3, gap 0.5)
         reaches eps_t 0.05443 against 0.05480 with the same roots, but a state-space
         flutter speed 1.39 % off the p-k one instead of 0.05 % (README, benchmarks
         (b)-(e) for the figures).
     min_gap : float, optional
         Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``.
-        Default: 0.35 when the variable projection runs (``varpro_max_iter > 0`` and no
-        ``extra`` constraints), else 0.5 (each root at least 1.35 or 1.5 times the one
-        before). Close roots make D columns large and cancelling (fighter m = 12 at
-        0.35: sum |D_ip E_pj| about 1400 times max |Q|); Ipopt alone then crawls along
+        Default: 0.35 when the variable projection runs (``varpro_max_iter > 0``), else
+        0.5 (each root at least 1.35 or 1.5 times the one before). Close roots make D
+        columns large and cancelling (fighter m = 12 at 0.35: sum |D_ip E_pj| about 1400
+        times max |Q|); Ipopt alone then crawls along
         the cancelling valley (fighter m = 12 at 0.35 from ALS: 3000 iterations, not
         converged), which the projection crosses. On the bundled tables the free-root
         optimum sits on this bound (README: eps_t against the gap).
