@@ -266,11 +266,6 @@ class RowSystem:
         n_r, n_c = ts.alpha.shape[:2]
         return cls([_GroupSystem.build(None, _Group.free(np.arange(n_r), n_c), ts)])
 
-    @property
-    def constrained(self) -> bool:
-        """Some row has extra constraints."""
-        return any(gs.fixed.cons.shape[1] for gs in self.groups)
-
     def deltas(self, basis, D, E) -> dict:
         """Per constrained row i its ``delta`` (n_cols, 3), see :meth:`_GroupSystem.deltas`."""
         out = {}

@@ -152,10 +152,6 @@ class LinearRows:
         val = np.einsum("ea,ea->e", z, A[i, j]) + np.einsum("ep,ep->e", phi, v)
         return np.bincount(self.con, weights=self.weight * val, minlength=self.n_con)
 
-    def violation(self, values: np.ndarray) -> np.ndarray:
-        """Per constraint the amount by which ``values`` lie outside the bounds."""
-        return np.maximum(np.maximum(self.lower - values, values - self.upper), 0.0)
-
 
 def basis_rows(kind, k, roots, derivative: bool = False):
     """Coefficient rows ``z`` (shape (n, 3), multiplying ``(A0, A1, A2)``) and lag-basis

@@ -855,6 +855,8 @@ def fit_nlp(
             f"({m}) for the table; use fewer roots or more tabulated k"
         )
 
+    # the linear extra constraints, prepared once for every start's projection
+    linear = RowConstraints(builder.linear) if builder.linear else None
     rng = np.random.default_rng(seed)
     start_roots = [R0] + [_start_roots(data, table, m, lo, hi, settings.min_gap, rng)
                           for _ in range(starts - 1)]
@@ -878,7 +880,7 @@ def fit_nlp(
         if settings.varpro_max_iter:
             ws, at_optimum = _projected(data, table, W, ws, settings.varpro_max_iter,
                                         (lo, hi, settings.min_gap) if free_roots else None,
-                                        builder.linear)
+                                        linear)
             # a Custom constraint is not in the projection: its point is no optimum
             at_optimum = at_optimum and builder.structured
         x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
@@ -1014,18 +1016,18 @@ class _Point(NamedTuple):
     A1: np.ndarray
     A2: np.ndarray
     eps_total: float
-    method: str = "nlp"
 
 
-def _projected(data, table, W, ws, max_iter, free=None, linear=()):
+def _projected(data, table, W, ws, max_iter, free=None, linear=None):
     """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`), over
     E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots, with the
-    ``linear`` extra constraints (:class:`~msopt.fit.linear.LinearRows`) met exactly;
+    ``linear`` extra constraints (a :class:`~msopt.fit._rowcon.RowConstraints`) met
+    exactly;
     without them then one ALS cycle (which never raises eps_t); the ALS result where the
     projection does not improve on it or cannot start. Also whether the projection
     stopped before its step cap (the start is then an optimum of the same problem, and
     Ipopt is started as from one)."""
-    if linear:
+    if linear is not None:
         return _projected_constrained(data, table, W, ws, max_iter, free, linear)
     R = ws.R
     try:
@@ -1047,7 +1049,7 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=()):
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
-def _projected_constrained(data, table, W, ws, max_iter, free, linear):
+def _projected_constrained(data, table, W, ws, max_iter, free, rc):
     """:func:`_projected` with linear extra constraints, met exactly at every step: the
     projection without them first, then its optimum continued into the constraints (a
     preserving fit is the free fit moved to the nearest point that keeps the flutter
@@ -1057,7 +1059,6 @@ def _projected_constrained(data, table, W, ws, max_iter, free, linear):
     against 0.1046, at two to four times the cost: seeded starts are the way to
     search). The ALS point, which does not meet the constraints, is returned when the
     continuation cannot start (e.g. more exact constraints on a row than lag states)."""
-    rc = RowConstraints(linear)
     free_ws, _ = _projected(data, table, W, ws, max_iter, free)
     a = _constrained_from(data, table, W, free_ws.R, free_ws.E, free, rc, max_iter)
     if a is None:

@@ -223,10 +223,8 @@ class _RootSet:
         for p in range(1, m):
             C[p + 1, p], C[p + 1, p - 1] = 1.0, -1.0
         self.C = C
-        self.set_chained(np.zeros(max(m - 1, 0), dtype=bool) if chained is None else chained)
-
-    def set_chained(self, chained):
-        self.chained = np.asarray(chained, dtype=bool).copy()
+        self.chained = (np.zeros(max(m - 1, 0), dtype=bool) if chained is None
+                        else np.asarray(chained, dtype=bool).copy())
         self.G = np.where(self.chained, 0.0, np.log1p(self.gap))
         self.d = np.r_[self.a, -self.b, self.G]
 
