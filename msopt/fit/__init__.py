@@ -14,7 +14,7 @@ from .custom import (
     SymbolicApproximation,
 )
 from .linear import LinearRows
-from .nlp import NLPSettings, default_root_bounds, fit_nlp, root_activity
+from .nlp import default_root_bounds, fit_nlp, root_activity
 from .result import (
     FitResult,
     SolverStats,
@@ -24,9 +24,11 @@ from .result import (
     slope_at_zero,
 )
 from .roger import fit_roger
+from .settings import NLPOptions, NLPSettings
 
 __all__ = [
-    "FitResult", "fit_als", "fit_roger", "fit_nlp", "NLPSettings", "default_D", "initial_D",
+    "FitResult", "fit_als", "fit_roger", "fit_nlp", "NLPSettings", "NLPOptions", "default_D",
+    "initial_D",
     "default_roots", "default_root_bounds", "check_roots", "evaluate_approximation",
     "fit_errors", "slope_at_zero", "MatchAt", "SlopeAtZero", "A2Bound", "RootBounds", "Custom",
     "SymbolicApproximation", "root_activity", "FlutterPoint", "PreserveFlutter", "StartRecord",

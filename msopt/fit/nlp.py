@@ -32,7 +32,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -53,121 +53,13 @@ from .custom import (
 )
 from .linear import LinearRows
 from .result import FitResult, SolverStats, StartRecord, finish_result
+from .settings import NLPSettings
 from .varpro import projected_coefficients, refine_lags, refine_lags_and_roots
 
 __all__ = ["NLPSettings", "fit_nlp", "default_root_bounds", "initial_free_roots",
            "root_activity"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class NLPSettings:
-    """Solver settings of :func:`fit_nlp`.
-
-    Parameters
-    ----------
-    max_iter : int
-        Ipopt iteration cap per start.
-    tol : float
-        Ipopt convergence tolerance (on the objective scaled to 1 at the warm start; from
-        a projected optimum in the Jacobi-scaled variables of ``_Builder.variable_scale``,
-        where the dual infeasibility measures the decrease still available).
-    print_level : int
-        Ipopt output level (0 = silent).
-    expand : bool
-        Build the NLP from scalar SX expressions instead of matrix MX ones (default
-        False: MX, whose Hessians CasADi builds faster and which scale to large
-        tables; on HA145B MX is 20-40 % faster overall).
-    hessian : {"exact", "ad", "gauss-newton"}
-        Exact Hessian of the Lagrangian (default): without extra constraints
-        assembled from its known block structure (per-term 3 x 3 blocks
-        of A0-A2, their coupling to D and E, the D-E products), otherwise by CasADi's
-        automatic differentiation; ``"ad"`` forces the latter; ``"gauss-newton"``
-        replaces the objective part by ``2 J^T J`` (with the constraints' curvature if
-        ``gn_constraint_curvature``), block-assembled as well (measured on the synthetic
-        100 x 100 table at m = 12 with fixed roots: 131 Ipopt iterations against the
-        exact Hessian's 59, the same eps_t).
-    ipopt_options : dict
-        Further Ipopt options (without the ``ipopt.`` prefix), e.g.
-        ``{"mu_strategy": "adaptive"}``; the linear solver stays MUMPS.
-    warm_start_cycles : int
-        ALS cycles for the warm start of each start.
-    varpro_max_iter : int
-        After the ALS warm start, at most this many Levenberg-Marquardt steps of
-        variable projection (:mod:`msopt.fit.varpro`: D eliminated, E and, with free
-        roots, the roots optimized within their bounds and gap), which leave the
-        narrow valley where ALS and Newton steps on D and E together crawl. When the
-        projection stops before this cap its point is an optimum of the same problem,
-        and Ipopt starts there as from one (no push off the active root constraints, a
-        barrier parameter of 1e-9, Jacobi-scaled variables): it confirms it in a few
-        iterations. Default 1000 (the fighter and the transport at m = 12, gap 0.35,
-        need 376 and 292 steps from ALS; the 100 x 100 x 20-k table at fixed roots 82);
-        0 turns it off (Ipopt from the ALS warm start). Extra constraints that encode
-        themselves as :class:`~msopt.fit.linear.LinearRows` (every built-in one) are met
-        exactly at every step of it (:mod:`msopt.fit._rowcon`); a :class:`Custom` one is
-        left to Ipopt, started from there. It can end in another local
-        optimum than Ipopt from ALS: the fighter at m = 10 (kf = kg = 0.3, gap 0.5)
-        reaches eps_t 0.05443 against 0.05480 with the same roots, but a state-space
-        flutter speed 1.39 % off the p-k one instead of 0.05 % (README, benchmarks
-        (b)-(e) for the figures).
-    min_gap : float, optional
-        Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``.
-        Default: 0.35 when the variable projection runs (``varpro_max_iter > 0``), else
-        0.5 (each root at least 1.35 or 1.5 times the one before). Close roots make D
-        columns large and cancelling (fighter m = 12 at 0.35: sum |D_ip E_pj| about 1400
-        times max |Q|); Ipopt alone then crawls along
-        the cancelling valley (fighter m = 12 at 0.35 from ALS: 3000 iterations, not
-        converged), which the projection crosses. On the bundled tables the free-root
-        optimum sits on this bound (README: eps_t against the gap).
-    blas_threads : int
-        Threads of the BLAS inside Ipopt's MUMPS (CasADi's bundled OpenBLAS) during the
-        fit (default 1: the numbers do not depend on the number of cores, and a loaded
-        machine loses no time to waiting threads); 0 leaves its own default of one thread
-        per core, which factorizes large tables faster on an idle machine (the
-        synthetic 100 x 100 x 20-k table at m = 12: 54 s against 81 s on 2 cores).
-    feasibility_tol : float
-        A point is feasible when every constraint holds to
-        ``feasibility_tol * max(1, max |Q|)`` (Ipopt's ``constr_viol_tol`` is set to the
-        same value). Without extra constraints the result's table constraints are then
-        polished to round-off.
-    """
-
-    max_iter: int = 3000
-    tol: float = 1e-9
-    print_level: int = 0
-    expand: bool = False
-    warm_start_cycles: int = 300
-    min_gap: float | None = None
-    feasibility_tol: float = 1e-7
-    hessian: str = "exact"
-    gn_constraint_curvature: bool = True
-    ipopt_options: dict = field(default_factory=dict)
-    blas_threads: int = 1
-    varpro_max_iter: int = 1000
-
-    def __post_init__(self) -> None:
-        for name in ("blas_threads", "varpro_max_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
-        bad = [k for k in self.ipopt_options if k == "linear_solver"]
-        if bad and self.ipopt_options["linear_solver"] != "mumps":
-            raise ValueError(
-                f"ipopt linear_solver {self.ipopt_options['linear_solver']!r} is not allowed: "
-                f"CasADi's Ipopt ships MUMPS only (HSL solvers such as ma97 crash later solvers)"
-            )
-        if self.hessian not in ("gauss-newton", "exact", "ad"):
-            raise ValueError(f"hessian must be 'exact', 'ad' or 'gauss-newton', got "
-                             f"{self.hessian!r}")
-        if int(self.max_iter) < 1:
-            raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
-        if not self.tol > 0:
-            raise ValueError(f"tol must be > 0, got {self.tol}")
-        if self.min_gap is not None and not 0 <= self.min_gap:
-            raise ValueError(f"min_gap must be >= 0, got {self.min_gap}")
-        if int(self.warm_start_cycles) < 1:
-            raise ValueError(f"warm_start_cycles must be >= 1, got {self.warm_start_cycles}")
 
 
 def default_root_bounds(data: AeroData, table: ConstraintTable | None = None):
@@ -198,19 +90,6 @@ def default_root_bounds(data: AeroData, table: ConstraintTable | None = None):
     nz = [kk for i, kk in enumerate(k) if kk > 0 and i != skip]
     kmin = min(nz) if nz else float(k[-1])
     return -2.0 * float(k[-1]), -0.01 * float(kmin)
-
-
-# default minimum relative root gaps (NLPSettings.min_gap): with the variable projection
-# before Ipopt, and for Ipopt from the ALS warm start alone
-DEFAULT_GAP = 0.35
-DEFAULT_GAP_IPOPT = 0.5
-
-
-def _gap(settings) -> float:
-    """``settings.min_gap``, or its default: closer roots where the projection runs."""
-    if settings.min_gap is not None:
-        return float(settings.min_gap)
-    return DEFAULT_GAP if settings.varpro_max_iter else DEFAULT_GAP_IPOPT
 
 
 # Ipopt started at an optimum: no push of the start into the interior of its bounds and
@@ -336,7 +215,7 @@ class _Builder:
         scales.append(np.ones(m))
         lo, hi = bounds
         if free and m > 1:
-            order = (1 + _gap(settings)) * R[: m - 1] - R[1:]
+            order = (1 + settings.gap()) * R[: m - 1] - R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
             scales.append(np.ones(m - 1))
         n_before = len(blocks)
@@ -820,7 +699,7 @@ def fit_nlp(
         root_bounds = (rb[0].lower, rb[0].upper)
     lo, hi = root_bounds if root_bounds is not None else default_root_bounds(data, table)
     lo, hi = float(lo), float(hi)
-    settings = replace(settings, min_gap=_gap(settings))
+    settings = replace(settings, min_gap=settings.gap())
     if free_roots and roots is None and lo < hi < 0:
         R0 = initial_free_roots(data, m, lo, hi, settings.min_gap)
     if free_roots:
