@@ -36,12 +36,10 @@ import numpy as np
 
 from ._version import __version__
 from .ase import ase_model, closed_loop, direct_response
-from .constraints import Constraints, TermSpec
-from .devices import Actuator, Sensor
+from .constraints import Constraints
 from .flight import FlightCondition, SpeedSweep
 from .flutter import compare_flutter, pk_flutter, statespace_flutter
-from .io import load_problem
-from .problemfile import BuildSpec, ProblemFileError, load_spec, velocities_of
+from .problemfile import BuildSpec, load_spec
 from .spec import run_fit
 
 __all__ = ["BuildError", "BuildInputs", "BuildResult", "build", "default_problem_file",
@@ -153,9 +151,9 @@ class BuildResult:
         V_ref, rho = inp.reference_velocity, inp.rho
         return {
             "title": spec.title,
-            "weighting": spec.weighting.get("method", "normalized"),
+            "weighting": spec.weighting.method,
             **({"weighting_floor": w.floor} if hasattr(w, "floor") else {}),
-            "source": str(spec.data["source"]),
+            "source": str(spec.data.source),
             "units": aero.units,
             "table": {"n_k": aero.n_k, "n_rows": aero.n_rows, "n_cols": aero.n_cols,
                       "n_s": aero.n_s, "n_c": aero.n_c, "n_g": aero.n_g, "n_h": aero.n_h,
@@ -199,19 +197,6 @@ def default_problem_file() -> Path:
     return path
 
 
-def _term_spec(row: dict) -> TermSpec:
-    kw = {}
-    for key in ("k0", "kf", "kg", "a2_zero"):
-        if key in row:
-            val = row[key]
-            if key in ("kf", "kg") and val is False:
-                val = None  # kf = false removes the match
-            elif key in ("kf", "kg") and val is True:
-                raise ProblemFileError(f"{key} = true is not a k value; give a number or false")
-            kw[key] = val
-    return TermSpec(**kw)
-
-
 def spec_constraints(spec: BuildSpec, default: Constraints | None) -> Constraints:
     """The problem's recommended constraints with the file's ``[constraints]`` on top.
 
@@ -219,10 +204,9 @@ def spec_constraints(spec: BuildSpec, default: Constraints | None) -> Constraint
     ----------
     spec : BuildSpec
         A validated problem file (:func:`msopt.problemfile.load_spec`); its
-        ``constraints`` table holds the global keys of :class:`~msopt.constraints.Constraints`
-        and the ``columns`` / ``terms`` rows (each a table with ``column``, or ``row``
-        and ``column``, and the :class:`~msopt.constraints.TermSpec` keys; ``kf`` or
-        ``kg = false`` removes that match).
+        ``constraints`` (:class:`~msopt.sections.ConstraintsSection`) holds the global
+        keys of :class:`~msopt.constraints.Constraints` and the ``columns`` / ``terms``
+        rows (``kf`` or ``kg = false`` removes that match).
     default : Constraints or None
         The problem's recommended constraints (``Problem.constraints``); ``None``
         means the library default ``Constraints()``.
@@ -237,40 +221,34 @@ def spec_constraints(spec: BuildSpec, default: Constraints | None) -> Constraint
     Raises
     ------
     ValueError
-        A :class:`~msopt.problemfile.ProblemFileError` for ``kf`` or ``kg = true`` in a
-        column or term row; a ValueError of :class:`~msopt.constraints.Constraints`
-        for a bad value (``kf``, ``kg`` not positive, ``k0_tol < 0``).
+        A bad value (``kf``, ``kg`` not positive) from
+        :class:`~msopt.constraints.Constraints`.
     """
-    c = default if default is not None else Constraints()
-    cs = dict(spec.constraints)
-    cols = {int(r["column"]): _term_spec(r) for r in cs.pop("columns", [])}
-    terms = {(int(r["row"]), int(r["column"])): _term_spec(r) for r in cs.pop("terms", [])}
-    return replace(c, **cs, columns=cols or c.columns, terms=terms or c.terms)
+    return spec.constraints.constraints(default)
 
 
 def _weighting(spec: BuildSpec, problem, rho, checked):
     """The weighting of the file: a name, or physical weights from its sensors, actuators,
     control gains and gust points (Eq. 33-49)."""
     w = spec.weighting
-    if w.get("method", "normalized") != "physical":
-        return w.get("method", "normalized")
+    if w.method != "physical":
+        return w.method
     from .weights import PhysicalWeighting, static_control_law
 
     d = problem.aero
     law = sens = None
     if d.n_c:
-        if not (spec.sensors and "gains" in spec.control):
+        if not (spec.sensors and spec.control.gains is not None):
             raise ValueError("physical weighting of control columns needs [[sensors]] and "
                              "[control] gains (Eq. 39)")
         sens = [x.psi for x in checked["sensors"]]
-        law = static_control_law(spec.control["gains"], actuators=checked["actuators"],
+        law = static_control_law(spec.control.gains, actuators=checked["actuators"],
                                  sensor_kinds=[x.kind for x in checked["sensors"]],
-                                 min_gain=w.get("min_gain"))
-    pw = PhysicalWeighting(problem.structure, flight=FlightCondition(rho, w["velocity"]),
-                           sensors=sens,
-                           control_law=law, gust_points=w.get("gust_points"),
-                           scale_length=w.get("scale_length"),
-                           **({"floor": w["floor"]} if "floor" in w else {}))
+                                 min_gain=w.min_gain)
+    pw = PhysicalWeighting(problem.structure, flight=FlightCondition(rho, w.velocity),
+                           sensors=sens, control_law=law, gust_points=w.gust_points,
+                           scale_length=w.scale_length,
+                           **({"floor": w.floor} if w.floor is not None else {}))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         pw.weights(d)  # fail here, in the "weights" step, on bad inputs (and kept)
@@ -293,27 +271,15 @@ def _check_writable(outdir: Path) -> None:
                                    f"not writable")
 
 
-def _check_inputs(spec: BuildSpec, problem, rho, velocities) -> dict:
-    """Every input the later steps use, checked before the fit: the flight condition,
-    sensors, actuators (matched to the surfaces by name) and the control gains."""
+def _check_inputs(spec: BuildSpec, problem) -> dict:
+    """Every input the later steps use, checked before the fit: sensors, actuators
+    (matched to the surfaces by name) and the control gains."""
     d = problem.aero
-    rho = float(rho)
-    if not np.isfinite(rho) or rho <= 0:
-        raise ValueError(f"[flight] rho (air density) must be positive, got {rho!r}")
-    v = np.atleast_1d(np.asarray(velocities, dtype=float))
-    if v.size < 2 or not np.isfinite(v).all() or (v <= 0).any() or (np.diff(v) <= 0).any():
-        raise ValueError(f"[flight] velocities must be at least 2 increasing positive speeds, "
-                         f"got {np.array2string(v, threshold=8)}")
-    vr = spec.flight.get("reference_velocity")
-    if vr is not None and not (np.isfinite(vr) and vr > 0):
-        raise ValueError(f"[flight] reference_velocity must be positive, got {vr!r}")
     sensors = []
     for i, x in enumerate(spec.sensors):
-        if "name" not in x or "psi" not in x:
-            raise ValueError(f"[[sensors]] {i}: needs name and psi")
-        sen = Sensor(x["name"], x["psi"], x.get("kind", "displacement"))
+        sen = x.sensor(i)
         if sen.psi.size != d.n_s:
-            raise ValueError(f"[[sensors]] {x['name']!r}: psi has {sen.psi.size} entries, the "
+            raise ValueError(f"[[sensors]] {x.name!r}: psi has {sen.psi.size} entries, the "
                              f"table has n_s = {d.n_s} modes")
         sensors.append(sen)
     surfaces = [d.col_labels[j] for j in d.control_columns]
@@ -322,20 +288,16 @@ def _check_inputs(spec: BuildSpec, problem, rho, velocities) -> dict:
         if len(acts) != d.n_c:
             raise ValueError(f"[[actuators]]: {len(acts)} given, the table has {d.n_c} control "
                              f"surfaces {surfaces}")
-        named = [a.get("surface") for a in acts]
+        named = [a.surface for a in acts]
         if any(n is not None for n in named):
             unknown = [n for n in named if n not in surfaces]
             if unknown or sorted(named) != sorted(surfaces):
                 raise ValueError(f"[[actuators]] surface names {named} must name each control "
                                  f"surface of the table once: {surfaces}")
-            acts = sorted(acts, key=lambda a: surfaces.index(a["surface"]))
-        for a in acts:
-            for key in ("real_pole", "omega", "zeta"):
-                if key not in a:
-                    raise ValueError(f"[[actuators]] {a.get('surface', '?')}: needs {key}")
-    actuators = [Actuator.from_poles(a["real_pole"], a["omega"], a["zeta"]) for a in acts]
-    if "gains" in spec.control:
-        G = np.atleast_2d(np.asarray(spec.control["gains"], dtype=float))
+            acts = sorted(acts, key=lambda a: surfaces.index(a.surface))
+    actuators = [a.actuator() for a in acts]
+    if spec.control.gains is not None:
+        G = np.atleast_2d(np.asarray(spec.control.gains, dtype=float))
         if G.shape != (d.n_c, len(sensors)):
             raise ValueError(f"[control] gains must have shape (n_c, n_sensors) = "
                              f"({d.n_c}, {len(sensors)}), got {G.shape}")
@@ -418,7 +380,7 @@ def _build(spec, out, progress, outputs) -> BuildResult:
         spec = default_problem_file()
     if not isinstance(spec, BuildSpec):
         spec = load_spec(spec)
-    outdir = Path(out if out is not None else spec.output.get("dir", "msopt-out"))
+    outdir = Path(out if out is not None else spec.output.dir)
     t_all = time.perf_counter()
     times = {}
     _check_writable(outdir)  # before the work; created at the first file
@@ -463,32 +425,15 @@ def load_step(spec: BuildSpec, progress) -> BuildInputs:
     BuildError
         The step that failed and why.
     """
-    def load():
-        d = dict(spec.data)
-        src = d.pop("source")
-        path = Path(src)
-        if not path.is_absolute() and (spec.base_dir / path).exists():
-            src = str(spec.base_dir / path)
-        return load_problem(src, k=d.get("k"), b=d.get("b"), mach=d.get("mach"),
-                            rho=d.get("rho"), n_c=d.get("n_c"), n_g=d.get("n_g"),
-                            units=d.get("units"))
-
-    problem = _step("load", load, progress)
-    rho = spec.flight.get("rho", problem.rho)
+    problem = _step("load", lambda: spec.data.load(spec.base_dir), progress)
     if problem.structure is None:
         raise BuildError("load", "the data carry no structure (M, K); the ASE model needs it")
-    if rho is None:
-        raise BuildError("load", "no air density: set [flight] rho")
-    velocities = velocities_of(spec, problem.velocities)
-    if velocities is None:
-        raise BuildError("load", "no flutter sweep: set [flight] velocities")
+    sweep = _step("load", lambda: spec.flight.sweep(problem), progress)
+    flight = spec.flight.condition(sweep)
     cons = spec_constraints(spec, problem.constraints)
-    checked = _step("check inputs", lambda: _check_inputs(spec, problem, rho, velocities),
-                    progress)
-    weighting = _step("weights", lambda: _weighting(spec, problem, rho, checked), progress)
-    sweep = SpeedSweep(rho, velocities)
-    flight = (sweep.at(spec.flight["reference_velocity"])
-              if "reference_velocity" in spec.flight else sweep.median)
+    checked = _step("check inputs", lambda: _check_inputs(spec, problem), progress)
+    weighting = _step("weights", lambda: _weighting(spec, problem, sweep.rho, checked),
+                      progress)
     return BuildInputs(problem=problem, sweep=sweep, flight=flight, constraints=cons,
                        sensors=tuple(checked["sensors"]),
                        actuators=tuple(checked["actuators"]), weighting=weighting)
@@ -526,10 +471,6 @@ def fit_step(spec: BuildSpec, inputs: BuildInputs, progress):
     return _step("fit", do_fit, progress)
 
 
-def _flutter_methods(spec):
-    return spec.flutter.get("methods", ["pk", "statespace"])
-
-
 def pk_step(spec: BuildSpec, inputs: BuildInputs, progress):
     """The flutter baseline: p-k on the table (when ``[flutter] methods`` has it).
 
@@ -547,7 +488,7 @@ def pk_step(spec: BuildSpec, inputs: BuildInputs, progress):
     FlutterResult or None
         None when p-k is not asked for.
     """
-    if "pk" not in _flutter_methods(spec):
+    if "pk" not in spec.flutter.methods:
         return None
     p = inputs.problem
     return _step("flutter (p-k on the table)",
@@ -574,14 +515,14 @@ def model_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
     p = inputs.problem
     model = _step("state-space model", lambda: ase_model(
         fit, p.structure, inputs.flight, sensors=list(inputs.sensors),
-        modal_outputs=spec.model.get("modal_outputs", False),
-        force_inputs=spec.model.get("force_inputs", False)), progress)
+        modal_outputs=spec.model.modal_outputs, force_inputs=spec.model.force_inputs),
+        progress)
     cl = None
-    if spec.actuators or spec.control:
+    if spec.actuators or spec.control.gains is not None:
         def do_cl():
-            if not (spec.actuators and "gains" in spec.control):
+            if not (spec.actuators and spec.control.gains is not None):
                 raise ValueError("a closed loop needs [[actuators]] and [control] gains")
-            return closed_loop(model, list(inputs.actuators), spec.control["gains"])
+            return closed_loop(model, list(inputs.actuators), spec.control.gains)
 
         cl = _step("closed loop", do_cl, progress)
     return model, cl
@@ -624,7 +565,7 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
 
     fr_err = _step("check: frequency-response identity", do_checks, progress)
     ss = None
-    if "statespace" in _flutter_methods(spec):
+    if "statespace" in spec.flutter.methods:
         progress(f"flutter (state space, {velocities.size} speeds)")
         ss = _step("flutter (state space)",
                    lambda: statespace_flutter(
@@ -633,20 +574,18 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
                        if i % 10 == 0 or i == n else None),
                    progress)
     comparison = None
-    if spec.compare:
-        from .compare import METHODS, FlutterCheck, compare
+    if spec.compare is not None:
+        from .compare import FlutterCheck, compare
 
         progress("compare: Roger / ALS / NLP over the lag range")
         c = spec.compare
-        want = c.get("flutter", False) or "flutter_target" in c
-        default_methods = [mth for mth in METHODS if want or mth != "nlp_preserve"]
-        check = (FlutterCheck(p.structure, inputs.rho, velocities, baseline=pk) if want
+        check = (FlutterCheck(p.structure, inputs.rho, velocities, baseline=pk) if c.flutter
                  else None)
         comparison = _step("compare", lambda: compare(
-            aero, lags=c.get("lags", [2, 4, 6, 8]), constraints=inputs.constraints,
-            weighting=inputs.weighting, target=c.get("target"),
-            methods=c.get("methods", default_methods), jobs=1, fit=spec.fit, flutter=check,
-            flutter_target=c.get("flutter_target"),
+            aero, lags=list(c.lags), constraints=inputs.constraints,
+            weighting=inputs.weighting, target=c.target,
+            methods=list(c.method_list), jobs=1, fit=spec.fit, flutter=check,
+            flutter_target=c.flutter_target,
             callback=lambda i, n, rows: progress(f"compare: m = {rows[0].m} ({i}/{n})")),
             progress)
     return {"frequency_response_error": fr_err, "statespace": ss, "comparison": comparison}
@@ -695,7 +634,7 @@ def outputs_step(result: BuildResult, progress, outputs: dict | None = None,
     times = dict(result.times_s)
     t = time.perf_counter()
     _write_models(outdir, result.fit, result.model, result.closed_loop, outputs)
-    if spec.output.get("figures", True):
+    if spec.output.figures:
         from . import plotting
 
         figs_dir = outdir / "figures"
@@ -721,7 +660,7 @@ def outputs_step(result: BuildResult, progress, outputs: dict | None = None,
     summary = result.summary
     (outdir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
     outputs["summary"] = outdir / "summary.json"
-    if spec.output.get("report", True):
+    if spec.output.report:
         from .report import write_report
 
         outputs["report"] = _step("report", lambda: write_report(outdir, summary, outputs),

@@ -7,12 +7,15 @@ import json
 import logging
 import sys
 import warnings
-from dataclasses import replace
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
-from .spec import SWEPT, FitSpec, add_fit_arguments, given_args, spec_for
+from ._options import OptionError, add_arguments, flag_of, given_args
+from .sections import ConstraintsSection, WeightingSection
+from .spec import SWEPT, FitSpec, add_fit_arguments, spec_for
+from .spec import given_args as fit_given
 
 __all__ = ["main"]
 
@@ -54,25 +57,8 @@ def _parser() -> argparse.ArgumentParser:
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("source", help="bundled problem name, .npz or .op4 file")
-    common.add_argument("--weighting", choices=("none", "normalized", "physical"),
-                        default="normalized",
-                        help="data weighting: normalized (default, Eq. 31), none, or physical "
-                             "(Eq. 33-49, needs --weight-velocity and the problem's structure "
-                             "and density)")
-    common.add_argument("--weight-velocity", type=float,
-                        help="physical weighting: nominal (stable) speed of the weights")
-    common.add_argument("--weight-floor", type=float,
-                        help="physical weighting: smallest peak weighted magnitude of a term "
-                             "(default 0.001; 0 = the weights as published)")
-    common.add_argument("--kf", type=float, help="real-part match point (tabulated k)")
-    common.add_argument("--kg", type=float, help="imaginary-part match point (tabulated k)")
-    common.add_argument("--no-kf", action="store_true", help="no real-part match at k_f")
-    common.add_argument("--no-kg", action="store_true", help="no imaginary-part match at k_g")
-    common.add_argument("--no-k0", action="store_true", help="do not match the k = 0 point")
-    common.add_argument("--k0-tol", type=float,
-                        help="accept a first k <= this value as the k = 0 point (e.g. 1e-5 "
-                             "for Nastran's 1e-6)")
-    common.add_argument("--a2-zero", action="store_true", help="A2 = 0 on every term")
+    add_arguments(WeightingSection, common, prefix="w_")
+    add_arguments(ConstraintsSection, common, prefix="c_")
     common.add_argument("--k", type=_floats,
                         help=".op4 only: comma-separated reduced frequencies")
     common.add_argument("--b", type=float, help=".op4 only: reference semichord")
@@ -192,49 +178,33 @@ def _load(args):
     return load_problem(args.source, k=args.k, b=args.b)
 
 
-def _constraints(args, problem):
-    from .constraints import Constraints
+def _section(cls, args, prefix):
+    """The section of the flags given on the command line; its errors name the flags."""
+    try:
+        return cls(**given_args(cls, args, prefix=prefix))
+    except OptionError as exc:
+        raise ValueError(_flags(cls, str(exc))) from None
 
-    c = problem.constraints if problem.constraints is not None else Constraints()
-    changes = {}
-    if args.kf is not None:
-        changes["kf"] = args.kf
-    if args.kg is not None:
-        changes["kg"] = args.kg
-    if args.no_kf:
-        changes["kf"] = None
-    if args.no_kg:
-        changes["kg"] = None
-    if args.no_k0:
-        changes["k0"] = False
-    if args.k0_tol is not None:
-        changes["k0_tol"] = args.k0_tol
-    if args.a2_zero:
-        changes["a2_zero"] = True
-    return replace(c, **changes)
+
+def _constraints(args, problem):
+    return _section(ConstraintsSection, args, "c_").constraints(problem.constraints)
 
 
 def _weighting(args, problem):
-    if args.weighting != "physical":
-        for opt, v in (("--weight-velocity", args.weight_velocity),
-                       ("--weight-floor", args.weight_floor)):
-            if v is not None:
-                raise ValueError(f"{opt} applies to --weighting physical only")
-        return args.weighting
+    ws = _section(WeightingSection, args, "w_")
+    if ws.method != "physical":
+        return ws.method
     from .weights import PhysicalWeighting
 
     if problem.structure is None or problem.rho is None:
         raise ValueError("--weighting physical needs a problem with structure (M, K) and rho")
-    if args.weight_velocity is None:
-        raise ValueError("--weighting physical needs --weight-velocity (a stable nominal speed)")
     d = problem.aero
     if d.n_c or d.n_g:
         raise ValueError("physical weighting of control or gust columns needs sensors, a "
                          "control law and gust response points: use msopt.weights."
                          "PhysicalWeighting from Python (or the [weighting] of msopt build)")
-    floor = {} if args.weight_floor is None else {"floor": args.weight_floor}
-    return PhysicalWeighting(problem.structure, rho=problem.rho, V=args.weight_velocity,
-                             **floor)
+    floor = {} if ws.floor is None else {"floor": ws.floor}
+    return PhysicalWeighting(problem.structure, rho=problem.rho, V=ws.velocity, **floor)
 
 
 def _cmd_problems(args) -> int:
@@ -249,18 +219,20 @@ def _fit_spec(args, base: FitSpec | None = None) -> FitSpec:
     """The FitSpec of the command line; its errors name the flags."""
     try:
         return FitSpec.from_args(args, base)
-    except ValueError as exc:
-        raise ValueError(_flags(str(exc))) from None
+    except OptionError as exc:
+        raise ValueError(_flags(FitSpec, str(exc))) from None
 
 
-def _flags(msg: str) -> str:
-    """A FitSpec message in terms of command-line flags (``fit max_iter`` ->
-    ``--max-iter``, ``method 'als'`` -> ``--method als``)."""
+def _flags(cls, msg: str) -> str:
+    """A section's message in terms of command-line flags (``fit max_iter`` ->
+    ``--max-iter``, ``method 'als'`` -> ``--method als``), by the section's fields."""
     import re
 
-    msg = re.sub(r"\bfit (\w+)", lambda m: "--" + m.group(1).replace("_", "-"), msg)
-    msg = re.sub(r"--(\S+) = ", r"--\1 ", msg)
-    return re.sub(r"applies to method (\w+)", r"applies to --method \1", msg)
+    for f in sorted(fields(cls), key=lambda f: -len(f.name)):
+        if f.metadata.get("cli", True):
+            msg = re.sub(rf"\b{cls.SECTION} {f.name}\b( = )?", flag_of(f) + " ", msg)
+    msg = msg.replace("method 'physical'", "--weighting physical")
+    return re.sub(r"applies to method (\w+)", r"applies to --method \1", msg).replace("  ", " ")
 
 
 def _cmd_fit(args) -> int:
@@ -330,12 +302,12 @@ def _cmd_compare(args) -> int:
                              "velocity sweep")
         check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
     show = _progress(args.quiet, "msopt compare")
-    settings = given_args(args)
+    settings = fit_given(args)
     for method in ("als", "nlp"):  # the flags' values checked, the errors naming them
         try:
             spec_for(settings, method)
-        except ValueError as exc:
-            raise ValueError(_flags(str(exc))) from None
+        except OptionError as exc:
+            raise ValueError(_flags(FitSpec, str(exc))) from None
     res = compare(
         problem.aero, lags=args.lags, constraints=cons, weighting=_weighting(args, problem),
         target=args.target, methods=methods, fit=settings, jobs=args.jobs,
@@ -350,7 +322,8 @@ def _cmd_compare(args) -> int:
         out["source"] = str(args.source)
         print(json.dumps(out, indent=2))
         return 0
-    print(f"source {args.source}; weighting {args.weighting}; eps_t (lag states, time s)")
+    print(f"source {args.source}; weighting {args.w_method or 'normalized'}; eps_t (lag "
+          f"states, time s)")
     print(f"{'m':>3} " + " ".join(f"{m:>26s}" for m in methods))
     by = {(r["m"], r["method"]): r for r in res.rows}
     for m in args.lags:
@@ -400,11 +373,11 @@ def _cmd_roots(args) -> int:
             raise ValueError("--flutter needs a problem with structure, density and a "
                              "velocity sweep")
         check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
-    settings = given_args(args)
+    settings = fit_given(args)
     try:
         spec_for(settings, "nlp")
-    except ValueError as exc:
-        raise ValueError(_flags(str(exc))) from None
+    except OptionError as exc:
+        raise ValueError(_flags(FitSpec, str(exc))) from None
     show = _progress(args.quiet, "msopt roots")
     res = root_study(
         problem.aero, lags=args.lags, rules=rules, starts=args.starts, seed=args.seed,
@@ -422,7 +395,7 @@ def _cmd_roots(args) -> int:
         print(json.dumps(out, indent=2))
         return 0
     cols = [*res.rules, "optimized"] + (["multistart"] if res.starts > 1 else [])
-    print(f"source {args.source}; weighting {args.weighting}; eps_t per rule "
+    print(f"source {args.source}; weighting {args.w_method or 'normalized'}; eps_t per rule "
           f"(* not converged)")
     print(f"{'m':>3} " + " ".join(f"{c:>11s}" for c in cols))
     by = {(r.m, r.rule): r for r in res.rows}

@@ -1,7 +1,9 @@
 """The TOML problem file of ``msopt build``: parsing and validation.
 
-Every table and key is checked: an unknown key or a value of the wrong type is an
-error that names the key and its line. See README ("Problem file") for the reference.
+Each table is a typed section (:mod:`msopt.sections`, ``[fit]``:
+:class:`msopt.spec.FitSpec`) whose fields give the schema: an unknown key, a value of the
+wrong type or a bad value is an error that names the key and its line. See README
+("Problem file") for the reference.
 """
 
 from __future__ import annotations
@@ -12,56 +14,51 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
+from ._options import OptionError, from_table, names_of, toml_schema
+from .sections import (
+    ROWS,
+    SECTIONS,
+    CompareSection,
+    ConstraintsSection,
+    ControlSection,
+    DataSection,
+    FlightSection,
+    FlutterSection,
+    ModelSection,
+    OutputSection,
+    WeightingSection,
+)
 from .spec import FitSpec
 
-__all__ = ["BuildSpec", "load_spec", "parse_spec", "ProblemFileError"]
+__all__ = ["BuildSpec", "load_spec", "parse_spec", "ProblemFileError", "schema"]
 
 
 class ProblemFileError(ValueError):
     """A problem file that cannot be used (the message names the key and line)."""
 
 
-# key -> (types, description); nested tables are dicts of this form
-NUM = (int, float)
-SCHEMA = {
-    "title": (str,),
-    "data": {
-        "source": (str,), "k": (list,), "b": NUM, "mach": NUM, "n_c": (int,), "n_g": (int,),
-        "rho": NUM, "units": (str,),
-    },
-    "flight": {"rho": NUM, "velocities": (list, dict), "reference_velocity": NUM},
-    "constraints": {
-        "k0": (bool,), "kf": NUM, "kg": NUM, "a2_zero": (bool,), "gust_a2_zero": (bool,),
-        "k0_tol": NUM, "rigid_body": (bool,), "columns": (list,), "terms": (list,),
-    },
-    "weighting": {"method": (str,), "velocity": NUM, "gust_points": (list,),
-                  "min_gain": NUM, "scale_length": NUM, "floor": NUM},
-    # the [fit] keys and their types come from the FitSpec dataclass
-    "fit": {**FitSpec.toml_schema(), "extra": (list,)},
-    "sensors": (list,),
-    "actuators": (list,),
-    "control": {"gains": (list,)},
-    "flutter": {"methods": (list,)},
-    "model": {"modal_outputs": (bool,), "force_inputs": (bool,)},
-    "compare": {"lags": (list,), "target": NUM, "methods": (list,), "flutter": (bool,),
-                "flutter_target": NUM},
-    "output": {"dir": (str,), "figures": (bool,), "report": (bool,)},
-}
-ROW_SCHEMAS = {
-    ("constraints", "columns"): {"column": (int,), "k0": (bool,), "kf": NUM + (bool,),
-                                 "kg": NUM + (bool,), "a2_zero": (bool,)},
-    ("constraints", "terms"): {"row": (int,), "column": (int,), "k0": (bool,),
-                               "kf": NUM + (bool,), "kg": NUM + (bool,), "a2_zero": (bool,)},
-    ("fit", "extra"): {"type": (str,), "k": NUM, "terms": (list,), "columns": (list,),
-                       "rows": (list,), "part": (str,), "value_real": NUM + (list,),
-                       "value_imag": NUM + (list,), "bound": NUM, "speed": NUM,
-                       "frequency": NUM, "mode_real": (list,), "mode_imag": (list,),
-                       "rho": NUM},
-    ("sensors",): {"name": (str,), "psi": (list,), "kind": (str,)},
-    ("actuators",): {"surface": (str,), "real_pole": NUM, "omega": NUM, "zeta": NUM},
-}
+
+def schema() -> tuple[dict, dict]:
+    """The problem file's schema from its sections: table -> key -> accepted TOML types,
+    and (table, key) of an array of tables -> the keys of its rows.
+
+    Returns
+    -------
+    tables : dict
+    rows : dict
+    """
+    from .fit.custom import ROW_TYPES
+
+    tables = {"title": (str,), "sensors": (list,), "actuators": (list,),
+              **{name: toml_schema(cls) for name, cls in SECTIONS.items()},
+              "fit": FitSpec.toml_schema()}
+    rows = {path: toml_schema(cls) for path, cls in ROWS.items()}
+    extra = {"type": (str,)}
+    for cls in ROW_TYPES.values():
+        for key, types_ in cls.ROW_KEYS.items():
+            extra[key] = tuple(dict.fromkeys(extra.get(key, ()) + tuple(types_)))
+    rows[("fit", "extra")] = extra
+    return tables, rows
 
 
 def _line_of(text: str, path: tuple) -> int | None:
@@ -90,7 +87,7 @@ def _where(text, path):
     return f"{name!r}" + (f" (line {line})" if line else "")
 
 
-def _check(text, obj, schema, path=()):
+def _check(text, obj, schema, rows_schema, path=()):
     for key, val in obj.items():
         p = path + (key,)
         if key not in schema:
@@ -101,19 +98,19 @@ def _check(text, obj, schema, path=()):
             if not isinstance(val, dict):
                 raise ProblemFileError(f"{_where(text, p)} must be a table, got "
                                        f"{type(val).__name__}")
-            _check(text, val, sub, p)
+            _check(text, val, sub, rows_schema, p)
             continue
         if isinstance(val, bool) and bool not in sub:
             raise ProblemFileError(f"{_where(text, p)} must be {_types(sub)}, got a boolean")
         if not isinstance(val, sub):
             raise ProblemFileError(f"{_where(text, p)} must be {_types(sub)}, got "
                                    f"{type(val).__name__} {val!r}")
-        rows = ROW_SCHEMAS.get(p) or ROW_SCHEMAS.get(tuple(x for x in p if isinstance(x, str)))
+        rows = rows_schema.get(tuple(x for x in p if isinstance(x, str)))
         if rows is not None and isinstance(val, list):
             for i, item in enumerate(val):
                 if not isinstance(item, dict):
                     raise ProblemFileError(f"{_where(text, p)}[{i}] must be a table")
-                _check(text, item, rows, p + (i,))
+                _check(text, item, rows, rows_schema, p + (i,))
 
 
 def _types(t):
@@ -124,21 +121,55 @@ def _types(t):
 
 @dataclass
 class BuildSpec:
-    """A validated problem file (plain Python values; see README for each field)."""
+    """A validated problem file: one typed section per table (README "Problem file").
+
+    Parameters
+    ----------
+    title : str
+        The file's title.
+    data : DataSection
+        ``[data]``.
+    flight : FlightSection
+        ``[flight]``.
+    constraints : ConstraintsSection
+        ``[constraints]`` with its ``columns`` and ``terms`` rows.
+    weighting : WeightingSection
+        ``[weighting]``.
+    fit : FitSpec
+        ``[fit]`` with its ``[[fit.extra]]`` constraints.
+    sensors : tuple of SensorRow
+        ``[[sensors]]``.
+    actuators : tuple of ActuatorRow
+        ``[[actuators]]``.
+    control : ControlSection
+        ``[control]``.
+    flutter : FlutterSection
+        ``[flutter]``.
+    model : ModelSection
+        ``[model]``.
+    compare : CompareSection or None
+        ``[compare]`` (None: no comparison sweep).
+    output : OutputSection
+        ``[output]``.
+    base_dir : Path
+        Directory of the file (relative data paths are looked up there).
+    text : str
+        The file's text (for the line numbers of messages).
+    """
 
     title: str = ""
-    data: dict = field(default_factory=dict)
-    flight: dict = field(default_factory=dict)
-    constraints: dict = field(default_factory=dict)
-    weighting: dict = field(default_factory=dict)
+    data: DataSection = field(default_factory=DataSection)
+    flight: FlightSection = field(default_factory=FlightSection)
+    constraints: ConstraintsSection = field(default_factory=ConstraintsSection)
+    weighting: WeightingSection = field(default_factory=WeightingSection)
     fit: FitSpec = field(default_factory=FitSpec)
-    sensors: list = field(default_factory=list)
-    actuators: list = field(default_factory=list)
-    control: dict = field(default_factory=dict)
-    flutter: dict = field(default_factory=dict)
-    model: dict = field(default_factory=dict)
-    compare: dict = field(default_factory=dict)
-    output: dict = field(default_factory=dict)
+    sensors: tuple = ()
+    actuators: tuple = ()
+    control: ControlSection = field(default_factory=ControlSection)
+    flutter: FlutterSection = field(default_factory=FlutterSection)
+    model: ModelSection = field(default_factory=ModelSection)
+    compare: CompareSection | None = None
+    output: OutputSection = field(default_factory=OutputSection)
     base_dir: Path = field(default_factory=Path.cwd)
     text: str = ""
 
@@ -160,100 +191,81 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
     Returns
     -------
     BuildSpec
-        The file's tables as plain Python values, with ``base_dir`` and ``text``.
+        The file's tables as typed sections, with ``base_dir`` and ``text``.
 
     Raises
     ------
     ProblemFileError
         TOML syntax errors (with line and column), unknown keys, wrong types,
-        missing ``[data] source``, bad values.
+        missing ``[data] source``, bad values (naming the key and its line).
     """
     try:
         obj = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemFileError(f"{name}: TOML syntax error: {exc}") from None
+    tables, rows = schema()
     try:
-        _check(text, obj, SCHEMA)
+        _check(text, obj, tables, rows)
     except ProblemFileError as exc:
         raise ProblemFileError(f"{name}: {exc}") from None
-    fit_table = obj.pop("fit", {})
-    spec = BuildSpec(base_dir=Path(base_dir), text=text,
-                     **{k: obj[k] for k in obj if k != "title"}, title=obj.get("title", ""))
-    if "source" not in spec.data:
+    if "source" not in obj.get("data", {}):
         raise ProblemFileError(f"{name}: [data] needs 'source' (a bundled problem name or a "
                                f".npz / .op4 path)")
-    extra = _extras(text, name, fit_table.get("extra", []))
+    kw = {}
+    for key, cls in SECTIONS.items():
+        if key in obj or key != "compare":
+            table = dict(obj.get(key, {}))
+            more = {}
+            for path, row_cls in ROWS.items():
+                if len(path) == 2 and path[0] == key:
+                    more[path[1]] = tuple(_build(text, name, row_cls, r, path + (i,))
+                                          for i, r in enumerate(table.pop(path[1], [])))
+            kw[key] = _build(text, name, cls, table, (key,), **more)
+    for key in ("sensors", "actuators"):
+        kw[key] = tuple(_build(text, name, ROWS[(key,)], r, (key, i))
+                        for i, r in enumerate(obj.get(key, [])))
+    fit_table = dict(obj.get("fit", {}))
+    extra = _extras(text, name, fit_table.pop("extra", []))
+    kw["fit"] = _build(text, name, FitSpec, fit_table, ("fit",), extra=extra)
+    return BuildSpec(title=obj.get("title", ""), base_dir=Path(base_dir), text=text, **kw)
+
+
+def _build(text: str, name: str, cls, table: dict, path: tuple, **more):
+    """The section (or row) ``cls`` of a table; its errors name the key and line."""
     try:
-        spec.fit = FitSpec.from_table(fit_table, extra=extra)
-    except ValueError as exc:
-        key = next((k for k in fit_table if f"fit {k}" in str(exc)), None)
-        where = _where(text, ("fit", key)) if key else "[fit]"
+        return from_table(cls, table, **more)
+    except OptionError as exc:
+        key = next((k for k in table if exc.field is not None
+                    and k in names_of(cls.__dataclass_fields__[exc.field])), None)
+        where = _where(text, path + (key,)) if key else _where(text, path)
         raise ProblemFileError(f"{name}: {where}: {exc}") from None
-    wm = spec.weighting.get("method", "normalized")
-    if wm not in ("none", "normalized", "physical"):
-        raise ProblemFileError(f"{name}: {_where(text, ('weighting', 'method'))} must be "
-                               f"'none', 'normalized' or 'physical', got {wm!r}")
-    if wm == "physical" and "velocity" not in spec.weighting:
-        raise ProblemFileError(f"{name}: [weighting] method = 'physical' needs velocity (the "
-                               f"nominal stable speed of the weights)")
-    for m in spec.flutter.get("methods", ["pk", "statespace"]):
-        if m not in ("pk", "statespace"):
-            raise ProblemFileError(f"{name}: {_where(text, ('flutter', 'methods'))}: unknown "
-                                   f"method {m!r} (pk, statespace)")
-    v = spec.flight.get("velocities")
-    if isinstance(v, dict):
-        extra = set(v) - {"start", "stop", "num"}
-        if extra or set(v) != {"start", "stop", "num"}:
-            raise ProblemFileError(f"{name}: {_where(text, ('flight', 'velocities'))} must be "
-                                   f"an array or {{start, stop, num}}")
-    return spec
-
-
-_SEL = {"terms", "columns", "rows"}
-_EXTRA_KEYS = {"MatchAt": {"k", "part", "value_real", "value_imag"} | _SEL,
-               "SlopeAtZero": _SEL, "A2Bound": {"bound"} | _SEL,
-               "FlutterPoint": {"speed", "frequency", "mode_real", "mode_imag", "rho"}}
-_EXTRA_REQUIRED = {"MatchAt": {"k"}, "A2Bound": {"bound"},
-                   "FlutterPoint": {"speed", "frequency", "mode_real"}}
+    except (ValueError, TypeError) as exc:
+        raise ProblemFileError(f"{name}: {_where(text, path)}: {exc}") from None
 
 
 def _extras(text: str, name: str, rows: list) -> tuple:
-    """The constraint objects of the ``[[fit.extra]]`` rows (built, so checked, here)."""
-    from .fit import A2Bound, FlutterPoint, MatchAt, SlopeAtZero
+    """The constraint objects of the ``[[fit.extra]]`` rows (each type builds itself from
+    its row, so they are checked here)."""
+    from .fit.custom import ROW_TYPES
 
     out = []
     for i, e in enumerate(rows):
         t = e.get("type")
         where = _where(text, ("fit", "extra", i, "type"))
-        if t not in _EXTRA_KEYS:
+        cls = ROW_TYPES.get(t)
+        if cls is None:
             raise ProblemFileError(f"{name}: [[fit.extra]] {where}: type {t!r} is not a "
-                                   f"built-in ({', '.join(_EXTRA_KEYS)})")
-        bad = sorted(set(e) - _EXTRA_KEYS[t] - {"type"})
+                                   f"built-in ({', '.join(ROW_TYPES)})")
+        row = {k: v for k, v in e.items() if k != "type"}
+        bad = sorted(set(row) - set(cls.ROW_KEYS))
         if bad:
             raise ProblemFileError(f"{name}: [[fit.extra]] {where}: key(s) {bad} do not apply "
-                                   f"to {t}; allowed: {sorted(_EXTRA_KEYS[t])}")
-        missing = sorted(_EXTRA_REQUIRED.get(t, set()) - set(e))
+                                   f"to {t}; allowed: {sorted(cls.ROW_KEYS)}")
+        missing = sorted(set(cls.ROW_REQUIRED) - set(row))
         if missing:
             raise ProblemFileError(f"{name}: [[fit.extra]] {where}: {t} needs {missing}")
-        sel = {k: e[k] for k in _SEL if k in e}
-        if "terms" in sel:
-            sel["terms"] = [tuple(x) for x in sel["terms"]]
         try:
-            if t == "MatchAt":
-                val = None
-                if "value_real" in e or "value_imag" in e:
-                    val = (np.asarray(e.get("value_real", 0.0))
-                           + 1j * np.asarray(e.get("value_imag", 0.0)))
-                out.append(MatchAt(k=e["k"], part=e.get("part", "both"), value=val, **sel))
-            elif t == "SlopeAtZero":
-                out.append(SlopeAtZero(**sel))
-            elif t == "A2Bound":
-                out.append(A2Bound(bound=e["bound"], **sel))
-            else:
-                mode = np.asarray(e["mode_real"], dtype=float) + 1j * np.asarray(
-                    e.get("mode_imag", np.zeros(len(e["mode_real"]))), dtype=float)
-                out.append(FlutterPoint(speed=e["speed"], frequency=e["frequency"], mode=mode,
-                                        rho=e.get("rho")))
+            out.append(cls.from_row(row))
         except (ValueError, TypeError) as exc:
             raise ProblemFileError(f"{name}: [[fit.extra]] {where}: {exc}") from None
     return tuple(out)
@@ -285,13 +297,3 @@ def load_spec(path: str | os.PathLike) -> BuildSpec:
     except (OSError, UnicodeDecodeError) as exc:
         raise ProblemFileError(f"{path}: cannot read ({exc})") from None
     return parse_spec(text, base_dir=path.parent, name=str(path))
-
-
-def velocities_of(spec: BuildSpec, default) -> np.ndarray | None:
-    """The flutter sweep of a spec (array or {start, stop, num}), else ``default``."""
-    v = spec.flight.get("velocities")
-    if v is None:
-        return None if default is None else np.asarray(default, dtype=float)
-    if isinstance(v, dict):
-        return np.linspace(float(v["start"]), float(v["stop"]), int(v["num"]))
-    return np.asarray(v, dtype=float)

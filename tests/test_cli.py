@@ -52,7 +52,7 @@ def test_fit_op4_with_k_and_b_writes_fit(tmp_path):
         (("fit", "nowhere"), "'nowhere' is neither a bundled problem"),
         (("fit", "ha145b", "--kf", "0.3"), "kf = 0.3 is not a tabulated reduced frequency"),
         (("fit", "ha145b", "--roots=-0.1,0.2"), "roots must be strictly negative"),
-        (("fit", "typical_section", "--k0-tol", "-1"), "k0_tol must be >= 0"),
+        (("fit", "typical_section", "--k0-tol", "-1"), "--k0-tol must be >= 0"),
         (("fit", str(ha145b.PATH)), "an OUTPUT4 file carries no k or b"),
     ],
 )

@@ -223,6 +223,20 @@ def _check_duplicate(data, table, ell, mask, part, target) -> None:
             )
 
 
+# problem-file rows ([[fit.extra]]) of the built-in constraints: each class names its keys
+# (ROW_KEYS: key -> TOML types, ROW_REQUIRED) and builds itself from a row (from_row)
+_NUM = (int, float)
+_SEL_KEYS = {"terms": (list,), "columns": (list,), "rows": (list,)}
+
+
+def _selection(row: dict) -> dict:
+    """The ``terms`` / ``columns`` / ``rows`` keys of a problem-file row."""
+    sel = {k: row[k] for k in _SEL_KEYS if k in row}
+    if "terms" in sel:
+        sel["terms"] = [tuple(x) for x in sel["terms"]]
+    return sel
+
+
 @dataclass(frozen=True)
 class MatchAt:
     """Exact match of ``Q~_ij(ik)`` at one reduced frequency (equality).
@@ -245,6 +259,30 @@ class MatchAt:
     rows: Sequence | None = None
     part: str = "both"
     value: object = None
+
+    ROW_KEYS = {"k": _NUM, "part": (str,), "value_real": _NUM + (list,),
+                "value_imag": _NUM + (list,), **_SEL_KEYS}
+    ROW_REQUIRED = ("k",)
+
+    @classmethod
+    def from_row(cls, row: dict) -> MatchAt:
+        """The constraint of a ``[[fit.extra]]`` row (``value_real``/``value_imag``: the
+        target's parts).
+
+        Parameters
+        ----------
+        row : dict
+            The row without its ``type``.
+
+        Returns
+        -------
+        MatchAt
+        """
+        val = None
+        if "value_real" in row or "value_imag" in row:
+            val = (np.asarray(row.get("value_real", 0.0))
+                   + 1j * np.asarray(row.get("value_imag", 0.0)))
+        return cls(k=row["k"], part=row.get("part", "both"), value=val, **_selection(row))
 
     def __post_init__(self) -> None:
         k = float(self.k)
@@ -321,6 +359,24 @@ class SlopeAtZero:
     rows: Sequence | None = None
     value: object = None
 
+    ROW_KEYS = dict(_SEL_KEYS)
+    ROW_REQUIRED = ()
+
+    @classmethod
+    def from_row(cls, row: dict) -> SlopeAtZero:
+        """The constraint of a ``[[fit.extra]]`` row.
+
+        Parameters
+        ----------
+        row : dict
+            The row without its ``type``.
+
+        Returns
+        -------
+        SlopeAtZero
+        """
+        return cls(**_selection(row))
+
     def __post_init__(self) -> None:
         _check_selection("SlopeAtZero", self.terms, self.columns, self.rows)
 
@@ -368,6 +424,24 @@ class A2Bound:
     columns: Sequence | None = None
     rows: Sequence | None = None
 
+    ROW_KEYS = {"bound": _NUM, **_SEL_KEYS}
+    ROW_REQUIRED = ("bound",)
+
+    @classmethod
+    def from_row(cls, row: dict) -> A2Bound:
+        """The constraint of a ``[[fit.extra]]`` row.
+
+        Parameters
+        ----------
+        row : dict
+            The row without its ``type``.
+
+        Returns
+        -------
+        A2Bound
+        """
+        return cls(bound=row["bound"], **_selection(row))
+
     def __post_init__(self) -> None:
         b = float(self.bound)
         if not (b >= 0):  # also NaN
@@ -413,6 +487,24 @@ class HighFrequencyDamping:
 
     modes: Sequence | None = None
     limit: float = 0.0
+
+    ROW_KEYS = {"modes": (list,), "limit": _NUM}
+    ROW_REQUIRED = ()
+
+    @classmethod
+    def from_row(cls, row: dict) -> HighFrequencyDamping:
+        """The constraint of a ``[[fit.extra]]`` row.
+
+        Parameters
+        ----------
+        row : dict
+            The row without its ``type``.
+
+        Returns
+        -------
+        HighFrequencyDamping
+        """
+        return cls(**row)
 
     def __post_init__(self) -> None:
         if not np.isfinite(float(self.limit)):
@@ -534,6 +626,29 @@ class FlutterPoint:
     frequency: float
     mode: object
     rho: float | None = None
+
+    ROW_KEYS = {"speed": _NUM, "frequency": _NUM, "mode_real": (list,), "mode_imag": (list,),
+                "rho": _NUM}
+    ROW_REQUIRED = ("speed", "frequency", "mode_real")
+
+    @classmethod
+    def from_row(cls, row: dict) -> FlutterPoint:
+        """The constraint of a ``[[fit.extra]]`` row (``mode_real``/``mode_imag``: the
+        eigenvector's parts).
+
+        Parameters
+        ----------
+        row : dict
+            The row without its ``type``.
+
+        Returns
+        -------
+        FlutterPoint
+        """
+        re = np.asarray(row["mode_real"], dtype=float)
+        im = np.asarray(row.get("mode_imag", np.zeros(re.shape)), dtype=float)
+        return cls(speed=row["speed"], frequency=row["frequency"], mode=re + 1j * im,
+                   rho=row.get("rho"))
 
     def __post_init__(self) -> None:
         for name in ("speed", "frequency"):
@@ -668,3 +783,8 @@ class PreserveFlutter:
     @property
     def name(self) -> str:
         return "PreserveFlutter"
+
+
+# the constraint types of [[fit.extra]] rows, by their ``type`` name
+ROW_TYPES = {c.__name__: c for c in (MatchAt, SlopeAtZero, A2Bound, HighFrequencyDamping,
+                                     FlutterPoint)}

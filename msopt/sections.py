@@ -1,0 +1,616 @@
+"""The typed sections of a problem file (besides ``[fit]``, which is
+:class:`msopt.spec.FitSpec`), each a frozen dataclass built like FitSpec.
+
+The fields of a section are its keys: their annotations and metadata give the
+problem-file schema (:func:`msopt.problemfile.schema`), the checks and, where a section
+has a command-line form (``[constraints]``, ``[weighting]``), the flags; each section
+turns itself into the library object it describes (``ConstraintsSection.constraints``,
+``FlightSection.sweep`` ...). An option is added to a section by adding a field here and
+using it where the section is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Literal
+
+import numpy as np
+
+from ._options import OptionError, check_options, option
+
+__all__ = ["DataSection", "FlightSection", "TermRow", "ColumnRow", "ConstraintsSection",
+           "WeightingSection", "SensorRow", "ActuatorRow", "ControlSection",
+           "FlutterSection", "ModelSection", "CompareSection", "OutputSection",
+           "SECTIONS", "ROWS"]
+
+_MATCH = (int, float, bool)  # a match point, or false: removed
+
+
+@dataclass(frozen=True, kw_only=True)
+class DataSection:
+    """``[data]``: where the table is and what an ``.op4`` file does not say.
+
+    Parameters
+    ----------
+    source : str
+        A bundled problem name, or an ``.npz`` / ``.op4`` path (relative to the problem
+        file's directory).
+    k : tuple of float, optional
+        ``.op4``: the reduced frequencies of the QHH blocks.
+    b : float, optional
+        ``.op4``: the reference semichord (length unit of the data).
+    mach : float, optional
+        ``.op4``: the Mach number of the table.
+    n_c, n_g : int, optional
+        ``.op4``: control and gust columns of the table.
+    rho : float, optional
+        ``.op4``: air density (units of the data).
+    units : str, optional
+        ``.op4``: the unit system's name (reported).
+    """
+
+    SECTION = "data"
+
+    source: str | None = option(None, "bundled problem name, .npz or .op4 file")
+    k: tuple[float, ...] | None = option(None, "reduced frequencies (.op4)")
+    b: float | None = option(None, "reference semichord (.op4)", above=0)
+    mach: float | None = option(None, "Mach number (.op4)", least=0)
+    n_c: int | None = option(None, "control columns (.op4)", least=0)
+    n_g: int | None = option(None, "gust columns (.op4)", least=0)
+    rho: float | None = option(None, "air density (.op4)", above=0)
+    units: str | None = option(None, "unit system (.op4)")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+    def load(self, base_dir):
+        """The problem of this section (:func:`msopt.io.load_problem`).
+
+        Parameters
+        ----------
+        base_dir : path-like
+            The problem file's directory: a relative ``source`` found there is read
+            from there.
+
+        Returns
+        -------
+        Problem
+        """
+        from pathlib import Path
+
+        from .io import load_problem
+
+        if self.source is None:
+            raise OptionError("data", "source", "[data] needs 'source' (a bundled problem "
+                                                "name or a .npz / .op4 path)")
+        src = self.source
+        path = Path(src)
+        if not path.is_absolute() and (Path(base_dir) / path).exists():
+            src = str(Path(base_dir) / path)
+        return load_problem(src, k=self.k, b=self.b, mach=self.mach, rho=self.rho,
+                            n_c=self.n_c, n_g=self.n_g, units=self.units)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightSection:
+    """``[flight]``: the speed sweep of both flutter analyses and the model's speed.
+
+    Parameters
+    ----------
+    rho : float, optional
+        Air density (units of the data); default the problem's.
+    velocities : tuple of float, optional
+        The sweep's true airspeeds; the problem file also takes ``{start, stop, num}``
+        (``num`` speeds from ``start`` to ``stop``). Default the problem's.
+    reference_velocity : float, optional
+        Speed of the state-space model; default the sweep's median.
+    """
+
+    SECTION = "flight"
+
+    rho: float | None = option(None, "air density", toml=(int, float))
+    velocities: tuple[float, ...] | None = option(None, "speed sweep", toml=(list, dict))
+    reference_velocity: float | None = option(None, "speed of the model", toml=(int, float))
+
+    def __post_init__(self) -> None:
+        v = self.velocities
+        if isinstance(v, dict):
+            if set(v) != {"start", "stop", "num"}:
+                raise OptionError("flight", "velocities", "flight velocities must be an "
+                                  "array or {start, stop, num}")
+            num = v["num"]
+            if isinstance(num, bool) or not isinstance(num, int):
+                raise OptionError("flight", "velocities", f"flight velocities num must be an "
+                                                          f"integer, got {num!r}")
+            v = np.linspace(float(v["start"]), float(v["stop"]), num)
+            object.__setattr__(self, "velocities", tuple(float(x) for x in v))
+        for name, what in (("rho", "rho (air density)"),
+                           ("reference_velocity", "reference_velocity")):
+            x = getattr(self, name)
+            if x is not None and (isinstance(x, bool) or not isinstance(x, int | float)
+                                  or not (np.isfinite(x) and x > 0)):
+                raise OptionError("flight", name, f"[flight] {what} must be positive, got "
+                                                  f"{x!r}")
+        check_options(self)
+
+    def sweep(self, problem):
+        """The speed sweep: this section's density and speeds, else the problem's.
+
+        Parameters
+        ----------
+        problem : Problem
+            Its ``rho`` and ``velocities`` are the defaults.
+
+        Returns
+        -------
+        SpeedSweep
+
+        Raises
+        ------
+        OptionError
+            No density or no speeds anywhere, or a bad sweep.
+        """
+        from .flight import SpeedSweep
+
+        rho = self.rho if self.rho is not None else problem.rho
+        v = self.velocities if self.velocities is not None else problem.velocities
+        if rho is None:
+            raise OptionError("flight", "rho", "no air density: set [flight] rho")
+        if v is None:
+            raise OptionError("flight", "velocities", "no flutter sweep: set [flight] "
+                                                      "velocities")
+        try:
+            return SpeedSweep(rho, v)
+        except (TypeError, ValueError) as exc:
+            raise OptionError("flight", "velocities", f"[flight] {exc}") from None
+
+    def condition(self, sweep):
+        """The flight condition of the model: ``reference_velocity`` at the sweep's
+        density, else the sweep's median speed.
+
+        Parameters
+        ----------
+        sweep : SpeedSweep
+
+        Returns
+        -------
+        FlightCondition
+        """
+        if self.reference_velocity is None:
+            return sweep.median
+        return sweep.at(self.reference_velocity)
+
+
+def _match(section: str, name: str, v):
+    """A match point of a row or section: a positive number, False (removed) or None."""
+    if v is None or v is False:
+        return v
+    if v is True:
+        raise OptionError(section, name, f"{name} = true is not a k value; give a number "
+                                         f"or false")
+    return v
+
+
+@dataclass(frozen=True, kw_only=True)
+class ColumnRow:
+    """One ``[[constraints.columns]]`` row: overrides for one column.
+
+    Parameters
+    ----------
+    column : int
+        The column index.
+    k0 : bool, optional
+        Match the real part at k = 0.
+    kf, kg : float or False, optional
+        Match points; ``false`` removes the match.
+    a2_zero : bool, optional
+        ``A2 = 0`` on the column.
+    """
+
+    SECTION = "constraints.columns"
+
+    column: int = option(0, "column index", least=0)
+    k0: bool | None = option(None, "match at k = 0")
+    kf: float | None = option(None, "real-part match point", toml=_MATCH)
+    kg: float | None = option(None, "imaginary-part match point", toml=_MATCH)
+    a2_zero: bool | None = option(None, "A2 = 0")
+
+    def __post_init__(self) -> None:
+        _check_match_row(self)
+
+    def term_spec(self):
+        """The :class:`~msopt.constraints.TermSpec` of the row (keys not given inherit)."""
+        from .constraints import TermSpec
+
+        kw = {}
+        for name in ("k0", "kf", "kg", "a2_zero"):
+            v = getattr(self, name)
+            if v is not None:
+                kw[name] = None if v is False and name in ("kf", "kg") else v
+        return TermSpec(**kw)
+
+
+def _check_match_row(row) -> None:
+    section = type(row).SECTION
+    kept = {}
+    for name in ("kf", "kg"):
+        v = _match(section, name, getattr(row, name))
+        if v is False:
+            kept[name] = v
+            object.__setattr__(row, name, None)
+    check_options(row)
+    for name, v in kept.items():
+        object.__setattr__(row, name, v)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TermRow(ColumnRow):
+    """One ``[[constraints.terms]]`` row: overrides for one term.
+
+    Parameters
+    ----------
+    row : int
+        The row index.
+    column, k0, kf, kg, a2_zero
+        As for :class:`ColumnRow`.
+    """
+
+    SECTION = "constraints.terms"
+
+    row: int = option(0, "row index", least=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConstraintsSection:
+    """``[constraints]`` and the constraint flags: changes to the problem's recommended
+    :class:`~msopt.constraints.Constraints` (a field left None keeps it).
+
+    Parameters
+    ----------
+    k0 : bool, optional
+        Match the real part at k = 0 (Eq. 21).
+    kf, kg : float or False, optional
+        Global real / imaginary match points (Eq. 22-23, tabulated non-zero k);
+        ``false`` (``--no-kf``) removes the match.
+    a2_zero : bool, optional
+        ``A2 = 0`` on every term.
+    gust_a2_zero : bool, optional
+        ``A2 = 0`` on the gust columns.
+    k0_tol : float, optional
+        Accept a first tabulated ``k <= k0_tol`` as the k = 0 point.
+    rigid_body : bool, optional
+        Kinematically consistent matches on the rigid-body columns.
+    columns : tuple of ColumnRow
+        Per-column overrides; when given they replace the problem's as a whole.
+    terms : tuple of TermRow
+        Per-term overrides; when given they replace the problem's as a whole.
+    """
+
+    SECTION = "constraints"
+
+    k0: bool | None = option(None, "match the real part at k = 0 (Eq. 21)")
+    kf: float | None = option(None, "real-part match point (tabulated k)", toml=(int, float),
+                              negatable=True)
+    kg: float | None = option(None, "imaginary-part match point (tabulated k)",
+                              toml=(int, float), negatable=True)
+    a2_zero: bool | None = option(None, "A2 = 0 on every term")
+    gust_a2_zero: bool | None = option(None, "A2 = 0 on the gust columns (default yes)")
+    k0_tol: float | None = option(None, "accept a first k <= this value as the k = 0 point "
+                                  "(e.g. 1e-5 for Nastran's 1e-6)", least=0)
+    rigid_body: bool | None = option(None, "kinematically consistent rigid-body columns "
+                                     "(default yes)")
+    columns: tuple = option((), "per-column overrides", cli=False, toml=(list,))
+    terms: tuple = option((), "per-term overrides", cli=False, toml=(list,))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "columns", tuple(_row(ColumnRow, r) for r in self.columns))
+        object.__setattr__(self, "terms", tuple(_row(TermRow, r) for r in self.terms))
+        _check_match_row(self)
+
+    def constraints(self, default=None):
+        """``default`` (or ``Constraints()``) with this section's fields set.
+
+        Parameters
+        ----------
+        default : Constraints, optional
+            The problem's recommended constraints.
+
+        Returns
+        -------
+        Constraints
+        """
+        from .constraints import Constraints
+
+        c = default if default is not None else Constraints()
+        changes = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("columns", "terms") or v is None:
+                continue
+            changes[f.name] = None if v is False and f.name in ("kf", "kg") else v
+        if self.columns:
+            changes["columns"] = {r.column: r.term_spec() for r in self.columns}
+        if self.terms:
+            changes["terms"] = {(r.row, r.column): r.term_spec() for r in self.terms}
+        return replace(c, **changes)
+
+
+def _row(cls, r):
+    return r if isinstance(r, cls) else cls(**r)
+
+
+@dataclass(frozen=True, kw_only=True)
+class WeightingSection:
+    """``[weighting]`` and the weighting flags: the data weights of the fit.
+
+    Parameters
+    ----------
+    method : {"normalized", "none", "physical"}
+        Normalization (Eq. 31), none, or physical weighting (Eq. 33-49).
+    velocity : float, optional
+        Physical: the nominal (stable) speed of the weights.
+    gust_points : tuple of float, optional
+        Physical: reduced frequencies of the gust weighting.
+    min_gain : float, optional
+        Physical: the smallest control gain of the static law.
+    scale_length : float, optional
+        Physical: the turbulence scale length.
+    floor : float, optional
+        Physical: smallest peak weighted magnitude of a term (0: the weights as
+        published).
+    """
+
+    SECTION = "weighting"
+
+    method: Literal["normalized", "none", "physical"] = option(
+        "normalized", "data weighting: normalized (Eq. 31), none, or physical (Eq. 33-49, "
+        "needs the nominal speed and the problem's structure and density)",
+        flag="--weighting")
+    velocity: float | None = option(None, "physical weighting: nominal (stable) speed of the "
+                                    "weights", flag="--weight-velocity", above=0)
+    gust_points: tuple[float, ...] | None = option(None, "physical weighting: gust points",
+                                                   cli=False)
+    min_gain: float | None = option(None, "physical weighting: smallest control gain",
+                                    cli=False, least=0)
+    scale_length: float | None = option(None, "physical weighting: turbulence scale length",
+                                        cli=False, above=0)
+    floor: float | None = option(None, "physical weighting: smallest peak weighted magnitude "
+                                 "of a term (default 0.001; 0 = the weights as published)",
+                                 flag="--weight-floor", least=0)
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        if self.method != "physical":
+            for f in fields(self):
+                if f.name != "method" and getattr(self, f.name) is not None:
+                    raise OptionError("weighting", f.name, (
+                        f"weighting {f.name} applies to method 'physical' only, not "
+                        f"{self.method!r}"))
+        elif self.velocity is None:
+            raise OptionError("weighting", "velocity", "[weighting] method = 'physical' "
+                              "needs velocity (the nominal stable speed of the weights)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorRow:
+    """One ``[[sensors]]`` row.
+
+    Parameters
+    ----------
+    name : str
+        The sensor's name.
+    psi : tuple of float
+        Its modal row (one entry per structural mode).
+    kind : {"displacement", "velocity", "acceleration"}
+        What it measures.
+    """
+
+    SECTION = "sensors"
+
+    name: str | None = option(None, "sensor name")
+    psi: tuple[float, ...] | None = option(None, "modal row")
+    kind: Literal["displacement", "velocity", "acceleration"] = option(
+        "displacement", "what it measures")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+    def sensor(self, index: int):
+        """The :class:`~msopt.devices.Sensor` of the row.
+
+        Parameters
+        ----------
+        index : int
+            The row's position (for messages).
+
+        Returns
+        -------
+        Sensor
+        """
+        from .devices import Sensor
+
+        if self.name is None or self.psi is None:
+            raise OptionError("sensors", None, f"[[sensors]] {index}: needs name and psi")
+        return Sensor(self.name, self.psi, self.kind)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActuatorRow:
+    """One ``[[actuators]]`` row: a third-order actuator (Eq. 13).
+
+    Parameters
+    ----------
+    surface : str, optional
+        The control surface it drives (a column label); rows without names are taken
+        in the order of the control columns.
+    real_pole : float
+        Its real pole (rad/s).
+    omega : float
+        Natural frequency of its complex pair (rad/s).
+    zeta : float
+        Damping ratio of its complex pair.
+    """
+
+    SECTION = "actuators"
+
+    surface: str | None = option(None, "control surface")
+    real_pole: float | None = option(None, "real pole (rad/s)")
+    omega: float | None = option(None, "natural frequency (rad/s)")
+    zeta: float | None = option(None, "damping ratio")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+    def actuator(self):
+        """The :class:`~msopt.devices.Actuator` of the row."""
+        from .devices import Actuator
+
+        for key in ("real_pole", "omega", "zeta"):
+            if getattr(self, key) is None:
+                raise OptionError("actuators", key, f"[[actuators]] {self.surface or '?'}: "
+                                                    f"needs {key}")
+        return Actuator.from_poles(self.real_pole, self.omega, self.zeta)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlSection:
+    """``[control]``: the static control law.
+
+    Parameters
+    ----------
+    gains : tuple, optional
+        Gain matrix, shape (n_c, n_sensors): surface commands from sensor outputs.
+    """
+
+    SECTION = "control"
+
+    gains: tuple | None = option(None, "gain matrix (n_c x n_sensors)", toml=(list,))
+
+    def __post_init__(self) -> None:
+        if self.gains is not None:
+            object.__setattr__(self, "gains", tuple(tuple(r) if np.iterable(r) else r
+                                                    for r in self.gains))
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlutterSection:
+    """``[flutter]``: which flutter analyses the build runs.
+
+    Parameters
+    ----------
+    methods : tuple of {"pk", "statespace"}
+        p-k on the table and the state-space model's eigenvalues (default both).
+    """
+
+    SECTION = "flutter"
+
+    methods: tuple[Literal["pk", "statespace"], ...] = option(("pk", "statespace"),
+                                                              "flutter methods")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModelSection:
+    """``[model]``: outputs and inputs of the state-space model.
+
+    Parameters
+    ----------
+    modal_outputs : bool
+        Modal displacements, velocities and accelerations as outputs.
+    force_inputs : bool
+        Generalized forces as inputs.
+    """
+
+    SECTION = "model"
+
+    modal_outputs: bool = option(False, "modal outputs")
+    force_inputs: bool = option(False, "generalized-force inputs")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CompareSection:
+    """``[compare]`` and the options of ``msopt compare``: the sweep over root counts.
+
+    Parameters
+    ----------
+    lags : tuple of int
+        The root counts m.
+    target : float, optional
+        Report the fewest lag states reaching this eps_t, per method.
+    methods : tuple of str, optional
+        Subset of :data:`msopt.compare.METHODS` (default all, ``nlp_preserve`` only
+        with the flutter check).
+    flutter : bool
+        Also the state-space flutter error of every fit against p-k on the table.
+    flutter_target : float, optional
+        Report the fewest lag states with flutter speed and frequency errors within this
+        percentage (implies ``flutter``).
+    """
+
+    SECTION = "compare"
+
+    lags: tuple[int, ...] = option(tuple(range(2, 13)), "root counts m")
+    target: float | None = option(None, "eps_t target", above=0)
+    methods: tuple[Literal["roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve"], ...] \
+        | None = option(None, "methods")
+    flutter: bool = option(False, "flutter check")
+    flutter_target: float | None = option(None, "flutter error target (%)", above=0)
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        if not self.lags:
+            raise OptionError("compare", "lags", "compare lags must not be empty")
+        if min(self.lags) < 1:
+            raise OptionError("compare", "lags", f"compare lags must be >= 1, got "
+                                                 f"{list(self.lags)}")
+        if self.flutter_target is not None:
+            object.__setattr__(self, "flutter", True)
+
+    @property
+    def method_list(self) -> tuple:
+        """The methods of the sweep (the default without ``nlp_preserve`` when there is
+        no flutter check)."""
+        if self.methods is not None:
+            return self.methods
+        from .compare import METHODS
+
+        return tuple(m for m in METHODS if self.flutter or m != "nlp_preserve")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutputSection:
+    """``[output]``: where and what the build writes.
+
+    Parameters
+    ----------
+    dir : str
+        The output directory.
+    figures : bool
+        Write the figures (PNG).
+    report : bool
+        Write ``report.html``.
+    """
+
+    SECTION = "output"
+
+    dir: str = option("msopt-out", "output directory")
+    figures: bool = option(True, "write figures")
+    report: bool = option(True, "write report.html")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+
+# the tables of a problem file (besides [fit] and title) and their sections
+SECTIONS = {"data": DataSection, "flight": FlightSection,
+            "constraints": ConstraintsSection, "weighting": WeightingSection,
+            "control": ControlSection, "flutter": FlutterSection, "model": ModelSection,
+            "compare": CompareSection, "output": OutputSection}
+# the arrays of tables and the class of their rows
+ROWS = {("constraints", "columns"): ColumnRow, ("constraints", "terms"): TermRow,
+        ("sensors",): SensorRow, ("actuators",): ActuatorRow}
