@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -147,6 +148,128 @@ def lag_products(D: np.ndarray, E: np.ndarray) -> np.ndarray:
     return D[:, None, :] * E.T[None, :, :]
 
 
+def _cycle_cap(max_cycles, max_iter, rtol):
+    """Check the stopping options of :func:`fit_als`; return the cycle cap.
+
+    ``max_iter``, the deprecated name, replaces ``max_cycles`` when given (with a
+    DeprecationWarning that points at the caller of :func:`fit_als`). The value is
+    returned as given, so that messages print it unchanged.
+    """
+    if max_iter is not None:
+        warnings.warn("fit_als(max_iter=...) is deprecated: the ALS cycle cap is max_cycles",
+                      DeprecationWarning, stacklevel=4)
+        max_cycles = max_iter
+    if isinstance(max_cycles, bool) or int(max_cycles) != max_cycles or max_cycles < 1:
+        raise ValueError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
+    if not rtol >= 0:
+        raise ValueError(f"rtol must be >= 0, got {rtol}")
+    return max_cycles
+
+
+def _start_D(data: AeroData, W: np.ndarray, m: int, D0, given) -> np.ndarray:
+    """The initial D of :func:`fit_als`, shape (n_rows, m).
+
+    :func:`initial_D` when ``D0`` is None; otherwise ``D0`` in the leading columns
+    and the default ones after it, reordered from the caller's root order
+    (``given``, or None when the roots were picked) to the decreasing order of R.
+    """
+    if D0 is None:
+        return initial_D(data, W, m)
+    D0 = np.asarray(D0, dtype=float)
+    if D0.ndim != 2 or D0.shape[0] != data.n_rows or D0.shape[1] > m:
+        raise ValueError(
+            f"D0 must have shape ({data.n_rows}, m0) with m0 <= m = {m}, got {D0.shape}"
+        )
+    if not np.isfinite(D0).all():
+        raise ValueError("D0 has non-finite entries")
+    D = initial_D(data, W, m)
+    D[:, : D0.shape[1]] = D0
+    if given is not None:
+        # columns follow the caller's root order; R is sorted decreasing
+        order = np.argsort(-given, kind="stable")
+        D = D[:, order]
+    return D
+
+
+@dataclass(frozen=True)
+class _Cycles:
+    """The outcome of the D -> E -> D cycles of :func:`fit_als`.
+
+    Attributes
+    ----------
+    D, E : ndarray
+        The last iterates, shapes (n_rows, m) and (m, n_cols).
+    history : list of float
+        eps_t (Eq. 30) after each cycle.
+    converged : bool
+        Whether the rtol rule stopped the cycles.
+    increased : float
+        The largest relative rise of eps_t in one cycle beyond round-off (0 if none).
+    """
+
+    D: np.ndarray
+    E: np.ndarray
+    history: list[float]
+    converged: bool
+    increased: float
+
+
+def _run_cycles(sys: TermSystem, D: np.ndarray, max_cycles, rtol: float,
+                floor: float) -> _Cycles:
+    """Alternate Eq. 26-27 (E for fixed D) and Eq. 28-29 (D for fixed E) from ``D``.
+
+    Stops when ``(eps_prev - eps) <= rtol * eps_prev`` or after ``max_cycles``
+    cycles; a rise of eps_t by more than ``floor`` (its round-off) is recorded.
+    """
+    history: list[float] = []
+    converged = False
+    increased = 0.0
+    E = None
+    normal = _Normal(sys)
+    for it in range(int(max_cycles)):
+        E = normal.solve_E(D)
+        D = normal.solve_D(E)
+        D, E = _rebalance(D, E)
+        eps = sys.eps_total(lag_products(D, E))
+        if history:
+            prev = history[-1]
+            if eps > prev and eps - prev > floor:
+                increased = max(increased, (eps - prev) / prev)
+            if prev - eps <= rtol * prev:
+                history.append(eps)
+                converged = True
+                break
+        history.append(eps)
+        log.debug("ALS cycle %d: eps_t = %.6g", it + 1, eps)
+    return _Cycles(D=D, E=E, history=history, converged=converged, increased=increased)
+
+
+def _outcome(run: _Cycles, max_cycles, rtol: float) -> tuple[str, str]:
+    """The ``status`` and ``message`` of :func:`fit_als` for its cycles ``run``."""
+    history = run.history
+    nit = len(history)
+    if run.converged:
+        status = "converged"
+        msg = f"converged: relative improvement of eps_t below rtol = {rtol:g} after {nit} cycles"
+    else:
+        status = "cycle cap"
+        tail = history[-min(11, nit):]
+        rate = (tail[0] - tail[-1]) / (tail[0] * max(len(tail) - 1, 1)) if len(tail) > 1 else 0.0
+        msg = (
+            f"stopped at the cycle cap max_cycles = {max_cycles} with eps_t = {history[-1]:.6g}, "
+            f"still improving by {rate:.2g} per cycle (relative, last {len(tail) - 1} cycles): "
+            f"the normal slow tail of alternating least squares. Raise max_cycles, or refine "
+            f"with the joint NLP (fit_nlp), which does not stall on ALS plateaus"
+        )
+    if run.increased > 1e-8:
+        status = "ill-conditioned"
+        msg += (
+            f"; eps_t increased by {run.increased:.2e} (relative) in a cycle: the least-squares "
+            f"problems are ill-conditioned (too many roots for the data?)"
+        )
+    return status, msg
+
+
 @single_threaded
 def fit_als(
     data: AeroData,
@@ -219,80 +342,20 @@ def fit_als(
     R = pick_roots(data, roots, lags)
     m = R.size
     check_size(data, table, W, m)
-    if max_iter is not None:
-        warnings.warn("fit_als(max_iter=...) is deprecated: the ALS cycle cap is max_cycles",
-                      DeprecationWarning, stacklevel=3)
-        max_cycles = max_iter
-    if isinstance(max_cycles, bool) or int(max_cycles) != max_cycles or max_cycles < 1:
-        raise ValueError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
-    if not rtol >= 0:
-        raise ValueError(f"rtol must be >= 0, got {rtol}")
-
-    if D0 is None:
-        D = initial_D(data, W, m)
-    else:
-        D0 = np.asarray(D0, dtype=float)
-        if D0.ndim != 2 or D0.shape[0] != data.n_rows or D0.shape[1] > m:
-            raise ValueError(
-                f"D0 must have shape ({data.n_rows}, m0) with m0 <= m = {m}, got {D0.shape}"
-            )
-        if not np.isfinite(D0).all():
-            raise ValueError("D0 has non-finite entries")
-        D = initial_D(data, W, m)
-        D[:, : D0.shape[1]] = D0
-        if given is not None:
-            # columns follow the caller's root order; R is sorted decreasing
-            order = np.argsort(-given, kind="stable")
-            D = D[:, order]
+    max_cycles = _cycle_cap(max_cycles, max_iter, rtol)
+    D = _start_D(data, W, m, D0, given)
 
     sys = build_term_system(data, table, W, R)
     floor = 1e-10 * float(np.sqrt(np.sum((W * np.abs(data.Q)) ** 2)))  # round-off of eps_t
-    history: list[float] = []
-    converged = False
-    increased = 0.0
-    E = None
-    normal = _Normal(sys)
-    for it in range(int(max_cycles)):
-        E = normal.solve_E(D)
-        D = normal.solve_D(E)
-        D, E = _rebalance(D, E)
-        eps = sys.eps_total(lag_products(D, E))
-        if history:
-            prev = history[-1]
-            if eps > prev and eps - prev > floor:
-                increased = max(increased, (eps - prev) / prev)
-            if prev - eps <= rtol * prev:
-                history.append(eps)
-                converged = True
-                break
-        history.append(eps)
-        log.debug("ALS cycle %d: eps_t = %.6g", it + 1, eps)
-    nit = len(history)
-    v = lag_products(D, E)
-    a = sys.coefficients(v)
-    if converged:
-        status = "converged"
-        msg = f"converged: relative improvement of eps_t below rtol = {rtol:g} after {nit} cycles"
-    else:
-        status = "cycle cap"
-        tail = history[-min(11, nit):]
-        rate = (tail[0] - tail[-1]) / (tail[0] * max(len(tail) - 1, 1)) if len(tail) > 1 else 0.0
-        msg = (
-            f"stopped at the cycle cap max_cycles = {max_cycles} with eps_t = {history[-1]:.6g}, "
-            f"still improving by {rate:.2g} per cycle (relative, last {len(tail) - 1} cycles): "
-            f"the normal slow tail of alternating least squares. Raise max_cycles, or refine "
-            f"with the joint NLP (fit_nlp), which does not stall on ALS plateaus"
-        )
-    if increased > 1e-8:
-        status = "ill-conditioned"
-        msg += (
-            f"; eps_t increased by {increased:.2e} (relative) in a cycle: the least-squares "
-            f"problems are ill-conditioned (too many roots for the data?)"
-        )
+    run = _run_cycles(sys, D, max_cycles, rtol, floor)
+    D, E = run.D, run.E
+    a = sys.coefficients(lag_products(D, E))
+    status, msg = _outcome(run, max_cycles, rtol)
+    if status == "ill-conditioned":
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
     return finish_result(
         data=data, table=table, W=W, weighting=wname, A0=a[..., 0], A1=a[..., 1],
-        A2=a[..., 2], D=D, E=E, R=R, roots=R, method="als", history=history,
-        success=status != "ill-conditioned", message=msg, nit=nit,
+        A2=a[..., 2], D=D, E=E, R=R, roots=R, method="als", history=run.history,
+        success=status != "ill-conditioned", message=msg, nit=len(run.history),
         time_s=time.perf_counter() - t0, status=status,
     )
