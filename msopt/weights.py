@@ -388,6 +388,123 @@ def static_control_law(gains, *, actuators=(), sensor_kinds=(), min_gain: float 
     return T
 
 
+def _check_physical_inputs(data: AeroData, pw: PhysicalWeighting) -> None:
+    """Raise when ``pw`` lacks what the partition of ``data`` needs (Eq. 39, 42)."""
+    s = pw.structure
+    n_s, n_c, n_g = data.n_s, data.n_c, data.n_g
+    if s is None or s.n_s != n_s:
+        raise ValueError("physical weighting needs the structure (M, K) of the table's modes")
+    if n_c and s.Msc is None:
+        raise ValueError("physical weighting of control columns needs Msc")
+    if n_c and (pw.control_law is None or pw.sensors is None):
+        raise ValueError("physical weighting of control columns needs sensors (Psi_m) and a "
+                         "control law T(s) (Eq. 39)")
+    if n_g and pw.gust_points is None:
+        raise ValueError("physical weighting of gust columns needs gust_points (Psi_z, one "
+                         "row per gust column; Eq. 42)")
+    if n_g and pw.gust_points.shape != (n_g, n_s):
+        raise ValueError(f"gust_points must have shape ({n_g}, {n_s}), got "
+                         f"{pw.gust_points.shape}")
+
+
+def _invert_C(C: np.ndarray, k: float) -> np.ndarray:
+    """``C(ik)^-1`` (Eq. 33); the pseudo-inverse, with a RuntimeWarning, for a singular
+    ``C(0)``; a singular ``C(ik)`` at k > 0 raises."""
+    if np.linalg.cond(C) > 1e12:
+        if k > 0:
+            raise ValueError(f"C(ik) is singular at k = {k:g}: the nominal condition must "
+                             f"be stable and away from divergence (Eq. 33)")
+        # rigid-body modes without aerodynamic stiffness make C(0) singular
+        import warnings
+
+        # stacklevel: the caller of physical_weights
+        warnings.warn(
+            "C(0) is singular (rigid-body modes): physical weights at k = 0 use its "
+            "pseudo-inverse, so the rigid-body directions get no k = 0 weight from Eq. 35",
+            RuntimeWarning, stacklevel=4)
+        return np.linalg.pinv(C)
+    return np.linalg.inv(C)
+
+
+def _structure_row_weights(data: AeroData, pw: PhysicalWeighting, q: float, L: float,
+                           W: np.ndarray) -> list[np.ndarray]:
+    """Fill the structural rows of ``W`` before normalization: Eq. 35 (Q_ss), Eq. 39
+    (Q_sc) and Eq. 42 (Q_sg); return ``C(ik)^-1`` (Eq. 33) for each tabulated k."""
+    s = pw.structure
+    b, V = data.b, pw.V
+    part = data.partition
+    s_, c_, g_ = part.s, part.c, part.g
+    Cinv = []
+    for ell, k in enumerate(data.k):
+        w = k * V / b
+        C = -s.M * w**2 + 1j * s.B * w + s.K - q * data.Q[ell, s_, s_]
+        Ci = _invert_C(C, k)
+        Cinv.append(Ci)
+        W[ell, s_, s_] = np.abs(Ci).T  # Eq. 35
+        if data.n_c:
+            T = np.asarray(pw.control_law(1j * w), dtype=complex)
+            W[ell, s_, c_] = q * np.abs(T @ pw.sensors @ Ci).T  # Eq. 39
+        if data.n_g:
+            phi = dryden_psd(k, V=V, b=b, scale_length=L, intensity=pw.intensity)
+            W[ell, s_, g_] = np.abs(k**2 * q * V / b**2 * pw.gust_points @ Ci).T * np.sqrt(phi)
+    return Cinv
+
+
+def _normalize_structure_groups(data: AeroData, W: np.ndarray, absQ: np.ndarray) -> None:
+    """Scale each structural group of ``W`` in place so that its largest ``W |Q|`` is 1
+    (Eq. 36, 40, 43)."""
+    part = data.partition
+    s_, c_, g_ = part.s, part.c, part.g
+    for sl_r, sl_c in ((s_, s_), (s_, c_), (s_, g_)):  # Eq. 36, 40, 43
+        block = W[:, sl_r, sl_c]
+        if block.size:
+            top = (absQ[:, sl_r, sl_c] * block).max()
+            if top <= 0:
+                raise ValueError("physical weights of a group are all zero (zero gains or "
+                                 "response points?)")
+            W[:, sl_r, sl_c] = block / top
+
+
+def _hinge_row_weights(data: AeroData, pw: PhysicalWeighting, q: float, L: float,
+                       Cinv: list[np.ndarray], W: np.ndarray, absQ: np.ndarray) -> None:
+    """Fill the hinge-moment rows of ``W`` in place: Eq. 44-48 for each k, then one
+    normaliser for the three groups (Eq. 49)."""
+    s = pw.structure
+    n_s, n_c, n_g, n_h = data.n_s, data.n_c, data.n_g, data.n_h
+    b, V = data.b, pw.V
+    part = data.partition
+    s_, c_, g_ = part.s, part.c, part.g
+    Msc = s.Msc if n_c else np.zeros((n_s, 0))
+    h_ = slice(n_s, n_s + n_h)
+    for ell, k in enumerate(data.k):
+        w = k * V / b
+        Ci = Cinv[ell]
+        X = Ci @ (q * data.Q[ell, s_, c_] + w**2 * Msc)  # (n_s, n_c), Eq. 37
+        Tc = np.array([(q * data.Q[ell, n_s + i, s_] + w**2 * Msc[:, i]) @ X[:, i]
+                       + q * data.Q[ell, n_s + i, n_s + i] + w**2 * s.Mcc[i, i]
+                       for i in range(n_h)])  # Eq. 44
+        aT = np.abs(Tc)
+        if (aT == 0).any():
+            raise ValueError(f"hinge moment T_c,ii vanishes at k = {k:g} (Eq. 44)")
+        W[ell, h_, s_] = q * np.abs(X).T / aT[:, None]  # Eq. 46
+        W[ell, h_, c_] = q / aT[:, None]  # Eq. 47
+        if n_g:
+            phi = dryden_psd(k, V=V, b=b, scale_length=L, intensity=pw.intensity)
+            W[ell, h_, g_] = (q / V) * np.sqrt(phi) / aT[:, None]  # Eq. 48
+    top = (absQ[:, h_, :] * W[:, h_, :]).max()  # Eq. 49: one normaliser
+    W[:, h_, :] /= top
+
+
+def _apply_floor(W: np.ndarray, absQ: np.ndarray, floor: float) -> np.ndarray:
+    """Raise the weights of every term whose row and column carry weight to at least
+    ``floor / max_l |Q_ij(ik_l)|`` (see :attr:`PhysicalWeighting.floor`)."""
+    peak = absQ.max(axis=0)
+    live = ((W.max(axis=(0, 1)) > 0)[None, :] & (W.max(axis=(0, 2)) > 0)[:, None]
+            & (peak > 0))  # a weightless row or column stays an error (Eq. 26)
+    lo = np.where(live, floor / np.where(peak > 0, peak, 1.0), 0.0)
+    return np.maximum(W, lo[None, :, :])
+
+
 def physical_weights(data: AeroData, pw: PhysicalWeighting) -> np.ndarray:
     """Physical weights, Eq. 33-49 (see :class:`PhysicalWeighting`).
 
@@ -414,87 +531,16 @@ def physical_weights(data: AeroData, pw: PhysicalWeighting) -> np.ndarray:
         known length unit; ``C(ik)`` singular at a k > 0 (Eq. 33); a group whose
         weights are all zero; a vanishing hinge moment ``T_c,ii`` (Eq. 44).
     """
-    s = pw.structure
-    n_s, n_c, n_g, n_h = data.n_s, data.n_c, data.n_g, data.n_h
-    if s is None or s.n_s != n_s:
-        raise ValueError("physical weighting needs the structure (M, K) of the table's modes")
-    b, V, rho = data.b, pw.V, pw.rho
-    q = 0.5 * rho * V**2
-    W = np.zeros(data.Q.shape)
-    part = data.partition
-    s_, c_, g_ = part.s, part.c, part.g
-    Msc = s.Msc if n_c else np.zeros((n_s, 0))
-    if n_c and s.Msc is None:
-        raise ValueError("physical weighting of control columns needs Msc")
-    if n_c and (pw.control_law is None or pw.sensors is None):
-        raise ValueError("physical weighting of control columns needs sensors (Psi_m) and a "
-                         "control law T(s) (Eq. 39)")
-    if n_g and pw.gust_points is None:
-        raise ValueError("physical weighting of gust columns needs gust_points (Psi_z, one "
-                         "row per gust column; Eq. 42)")
-    if n_g and pw.gust_points.shape != (n_g, n_s):
-        raise ValueError(f"gust_points must have shape ({n_g}, {n_s}), got "
-                         f"{pw.gust_points.shape}")
+    _check_physical_inputs(data, pw)
+    q = 0.5 * pw.rho * pw.V**2
     L = pw.scale_length if pw.scale_length is not None else (
-        default_gust_scale_length(data.units) if n_g else 1.0)
-    Cinv = []
-    for ell, k in enumerate(data.k):
-        w = k * V / b
-        C = -s.M * w**2 + 1j * s.B * w + s.K - q * data.Q[ell, s_, s_]
-        if np.linalg.cond(C) > 1e12:
-            if k > 0:
-                raise ValueError(f"C(ik) is singular at k = {k:g}: the nominal condition must "
-                                 f"be stable and away from divergence (Eq. 33)")
-            # rigid-body modes without aerodynamic stiffness make C(0) singular
-            import warnings
-
-            warnings.warn(
-                "C(0) is singular (rigid-body modes): physical weights at k = 0 use its "
-                "pseudo-inverse, so the rigid-body directions get no k = 0 weight from Eq. 35",
-                RuntimeWarning, stacklevel=2)
-            Ci = np.linalg.pinv(C)
-        else:
-            Ci = np.linalg.inv(C)
-        Cinv.append(Ci)
-        W[ell, s_, s_] = np.abs(Ci).T  # Eq. 35
-        if n_c:
-            T = np.asarray(pw.control_law(1j * w), dtype=complex)
-            W[ell, s_, c_] = q * np.abs(T @ pw.sensors @ Ci).T  # Eq. 39
-        if n_g:
-            phi = dryden_psd(k, V=V, b=b, scale_length=L, intensity=pw.intensity)
-            W[ell, s_, g_] = np.abs(k**2 * q * V / b**2 * pw.gust_points @ Ci).T * np.sqrt(phi)
+        default_gust_scale_length(data.units) if data.n_g else 1.0)
+    W = np.zeros(data.Q.shape)
+    Cinv = _structure_row_weights(data, pw, q, L, W)
     absQ = np.abs(data.Q)
-    for sl_r, sl_c in ((s_, s_), (s_, c_), (s_, g_)):  # Eq. 36, 40, 43
-        block = W[:, sl_r, sl_c]
-        if block.size:
-            top = (absQ[:, sl_r, sl_c] * block).max()
-            if top <= 0:
-                raise ValueError("physical weights of a group are all zero (zero gains or "
-                                 "response points?)")
-            W[:, sl_r, sl_c] = block / top
-    if n_h:
-        h_ = slice(n_s, n_s + n_h)
-        for ell, k in enumerate(data.k):
-            w = k * V / b
-            Ci = Cinv[ell]
-            X = Ci @ (q * data.Q[ell, s_, c_] + w**2 * Msc)  # (n_s, n_c), Eq. 37
-            Tc = np.array([(q * data.Q[ell, n_s + i, s_] + w**2 * Msc[:, i]) @ X[:, i]
-                           + q * data.Q[ell, n_s + i, n_s + i] + w**2 * s.Mcc[i, i]
-                           for i in range(n_h)])  # Eq. 44
-            aT = np.abs(Tc)
-            if (aT == 0).any():
-                raise ValueError(f"hinge moment T_c,ii vanishes at k = {k:g} (Eq. 44)")
-            W[ell, h_, s_] = q * np.abs(X).T / aT[:, None]  # Eq. 46
-            W[ell, h_, c_] = q / aT[:, None]  # Eq. 47
-            if n_g:
-                phi = dryden_psd(k, V=V, b=b, scale_length=L, intensity=pw.intensity)
-                W[ell, h_, g_] = (q / V) * np.sqrt(phi) / aT[:, None]  # Eq. 48
-        top = (absQ[:, h_, :] * W[:, h_, :]).max()  # Eq. 49: one normaliser
-        W[:, h_, :] /= top
+    _normalize_structure_groups(data, W, absQ)
+    if data.n_h:
+        _hinge_row_weights(data, pw, q, L, Cinv, W, absQ)
     if pw.floor > 0:  # see PhysicalWeighting.floor
-        peak = absQ.max(axis=0)
-        live = ((W.max(axis=(0, 1)) > 0)[None, :] & (W.max(axis=(0, 2)) > 0)[:, None]
-                & (peak > 0))  # a weightless row or column stays an error (Eq. 26)
-        lo = np.where(live, pw.floor / np.where(peak > 0, peak, 1.0), 0.0)
-        W = np.maximum(W, lo[None, :, :])
+        W = _apply_floor(W, absQ, pw.floor)
     return W
