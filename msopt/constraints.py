@@ -183,107 +183,165 @@ class Constraints:
     def resolve(self, data: AeroData) -> ConstraintTable:
         """Resolve the specification term by term against ``data``.
 
+        Parameters
+        ----------
+        data : AeroData
+            The table: its k, partition (gust columns) and ``rigid_modes``.
+
+        Returns
+        -------
+        ConstraintTable
+            The constraints in force on each term.
+
         Raises
         ------
         ValueError
             A k = 0 match without a k = 0 point, ``kf``/``kg`` not tabulated or zero,
             column or term indices out of range.
         """
+        flags = self._default_flags(data)
+        self._apply_overrides(flags, data)
+        k0_index = self._k0_point(data, flags)
+        kf_idx = _match_index(data, "kf", flags.kf, k0_index)
+        kg_idx = _match_index(data, "kg", flags.kg, k0_index)
+        # A2 = 0 replaces the k_f match where the real part would be over-constrained
+        kf_idx[flags.a2 & flags.k0 & (kf_idx >= 0)] = -1
+        a0_t, s_t, kin = _rigid_targets(data, flags)
+        return ConstraintTable(
+            k=data.k, k0_index=k0_index, k0=flags.k0, kf_index=kf_idx, kg_index=kg_idx,
+            a2_zero=flags.a2, a0_target=a0_t, slope_target=s_t,
+            rigid_change=None if kin is None else (kin.change_Q0, kin.change_slope),
+        )
+
+    def _default_flags(self, data: AeroData) -> _Flags:
+        """Levels 0 (global) and 1 (gust and rigid-body defaults) of the term flags."""
         n_r, n_c = data.n_rows, data.n_cols
-        k0 = np.full((n_r, n_c), bool(self.k0))
-        kf = np.full((n_r, n_c), np.nan)
-        kg = np.full((n_r, n_c), np.nan)
-        a2 = np.full((n_r, n_c), bool(self.a2_zero))
-        slope = np.zeros((n_r, n_c), dtype=bool)
-        rigid = np.zeros((n_r, n_c), dtype=bool)
+        flags = _Flags(
+            k0=np.full((n_r, n_c), bool(self.k0)),
+            kf=np.full((n_r, n_c), np.nan),
+            kg=np.full((n_r, n_c), np.nan),
+            a2=np.full((n_r, n_c), bool(self.a2_zero)),
+            slope=np.zeros((n_r, n_c), dtype=bool),
+            rigid=np.zeros((n_r, n_c), dtype=bool),
+        )
         if self.kf is not None:
-            kf[:] = self.kf
+            flags.kf[:] = self.kf
         if self.kg is not None:
-            kg[:] = self.kg
+            flags.kg[:] = self.kg
         # level: 0 global, 1 gust and rigid-body defaults, 2 column, 3 term; A2 = 0
         # replaces an inherited kf (paper, text after Eq. 30).
         if self.gust_a2_zero and data.n_g:
-            a2[:, data.gust_columns] = True
+            flags.a2[:, data.gust_columns] = True
         if self.rigid_body and data.rigid_modes:
             rc = list(data.rigid_modes)
-            rigid[:, rc] = True
-            slope[:, rc] = True
-            kg[:, rc] = np.nan
+            flags.rigid[:, rc] = True
+            flags.slope[:, rc] = True
+            flags.kg[:, rc] = np.nan
+        return flags
 
-        def apply(sel, spec: TermSpec):
-            if spec.k0 is not INHERIT:
-                k0[sel] = bool(spec.k0)
-            if spec.kf is not INHERIT:
-                kf[sel] = np.nan if spec.kf is None else float(spec.kf)
-            if spec.kg is not INHERIT:
-                kg[sel] = np.nan if spec.kg is None else float(spec.kg)
-                slope[sel] = False
-            if spec.a2_zero is not INHERIT:
-                a2[sel] = bool(spec.a2_zero)
-
+    def _apply_overrides(self, flags: _Flags, data: AeroData) -> None:
+        """Levels 2 (``columns``) and 3 (``terms``) of the term flags, in place."""
+        n_r, n_c = data.n_rows, data.n_cols
         for j, spec in self.columns:
             if not 0 <= j < n_c:
                 raise ValueError(f"constraint column index {j} outside 0..{n_c - 1}")
-            apply((slice(None), j), spec)
+            flags.apply((slice(None), j), spec)
         for (i, j), spec in self.terms:
             if not (0 <= i < n_r and 0 <= j < n_c):
                 raise ValueError(
                     f"constraint term ({i}, {j}) outside the {n_r} x {n_c} table"
                 )
-            apply((i, j), spec)
+            flags.apply((i, j), spec)
 
-        # the k = 0 point
+    def _k0_point(self, data: AeroData, flags: _Flags) -> int:
+        """Index of the k = 0 point of ``data`` (-1 if none); raises when a term off the
+        rigid-body columns asks for the k = 0 match (Eq. 21) and there is none."""
         k0_index = -1
         if data.k[0] == 0.0 or (self.k0_tol > 0 and data.k[0] <= self.k0_tol):
             k0_index = 0
-        data_k0 = k0 & ~rigid
+        data_k0 = flags.k0 & ~flags.rigid
         if data_k0.any() and k0_index < 0:
             raise ValueError(
                 f"k0 (match at k = 0) requested but the table has no k = 0 point: k[0] = "
                 f"{float(data.k[0])!r} > k0_tol = {self.k0_tol!r}; tabulate k = 0, pass k0_tol >= "
                 f"{float(data.k[0])!r} to accept k[0] as the k = 0 point, or set k0=False"
             )
+        return k0_index
 
-        def to_index(name, vals):
-            idx = np.full(vals.shape, -1, dtype=int)
-            for v in np.unique(vals[~np.isnan(vals)]):
-                i = data.k_index(v, name=name)
-                if data.k[i] == 0.0 or i == k0_index:
-                    raise ValueError(
-                        f"{name} = {v!r} is the k = 0 point of the table; {name} must be a "
-                        f"non-zero tabulated k"
-                    )
-                idx[vals == v] = i
-            return idx
 
-        kf_idx = to_index("kf", kf)
-        kg_idx = to_index("kg", kg)
-        # A2 = 0 replaces the k_f match where the real part would be over-constrained
-        kf_idx[a2 & k0 & (kf_idx >= 0)] = -1
-        a0_t = np.full((n_r, n_c), np.nan)
-        s_t = np.full((n_r, n_c), np.nan)
-        kin = None
-        if rigid.any():
-            from .rigid import rigid_kinematics
+@dataclass(frozen=True)
+class _Flags:
+    """The per-term constraint flags while :meth:`Constraints.resolve` builds them,
+    each an array of shape (n_rows, n_cols) filled in place: ``k0``, ``a2`` (A2 = 0),
+    ``slope`` (slope match at k = 0) and ``rigid`` (rigid-body column) are bool;
+    ``kf`` and ``kg`` hold the match points, NaN where there is none."""
 
-            kin = rigid_kinematics(data)
-            rc = list(data.rigid_modes)
-            a0_t[:, rc] = np.where(k0[:, rc] & rigid[:, rc], kin.Q0, np.nan)
-            s_t[:, rc] = np.where(slope[:, rc], kin.slope, np.nan)
-            if max(kin.change_Q0, kin.change_slope) > 0.05:
-                import warnings
+    k0: np.ndarray
+    kf: np.ndarray
+    kg: np.ndarray
+    a2: np.ndarray
+    slope: np.ndarray
+    rigid: np.ndarray
 
-                warnings.warn(
-                    f"the rigid-body columns {rc} do not follow rigid-body kinematics at "
-                    f"k -> 0: the consistent limits differ from the table's by "
-                    f"{100 * kin.change_Q0:.1f} % (Q(0)) and {100 * kin.change_slope:.1f} % "
-                    f"(slope). Hint: check rigid_modes and the low-k part of the table, or "
-                    f"pass rigid_body=False", RuntimeWarning, stacklevel=2)
-        return ConstraintTable(
-            k=data.k, k0_index=k0_index, k0=k0, kf_index=kf_idx, kg_index=kg_idx, a2_zero=a2,
-            a0_target=a0_t, slope_target=s_t,
-            rigid_change=None if kin is None else (kin.change_Q0, kin.change_slope),
-        )
+    def apply(self, sel, spec: TermSpec) -> None:
+        """Override the terms ``sel`` (an index of the arrays) by the set fields of
+        ``spec``; an explicit ``kg`` replaces the slope match."""
+        if spec.k0 is not INHERIT:
+            self.k0[sel] = bool(spec.k0)
+        if spec.kf is not INHERIT:
+            self.kf[sel] = np.nan if spec.kf is None else float(spec.kf)
+        if spec.kg is not INHERIT:
+            self.kg[sel] = np.nan if spec.kg is None else float(spec.kg)
+            self.slope[sel] = False
+        if spec.a2_zero is not INHERIT:
+            self.a2[sel] = bool(spec.a2_zero)
+
+
+def _match_index(data: AeroData, name: str, vals: np.ndarray, k0_index: int) -> np.ndarray:
+    """Index into ``data.k`` of each term's match point ``vals`` (-1 where NaN); a
+    point that is not tabulated, or is the k = 0 point, raises."""
+    idx = np.full(vals.shape, -1, dtype=int)
+    for v in np.unique(vals[~np.isnan(vals)]):
+        i = data.k_index(v, name=name)
+        if data.k[i] == 0.0 or i == k0_index:
+            raise ValueError(
+                f"{name} = {v!r} is the k = 0 point of the table; {name} must be a "
+                f"non-zero tabulated k"
+            )
+        idx[vals == v] = i
+    return idx
+
+
+def _rigid_targets(data: AeroData, flags: _Flags):
+    """The rigid-body targets ``(a0_target, slope_target, kinematics)``.
+
+    ``A0`` and the slope at k = 0 on the rigid-body columns from
+    :func:`msopt.rigid.rigid_kinematics`, NaN elsewhere; ``kinematics`` is None when
+    no term is on a rigid-body column. Warns (RuntimeWarning) when the consistent
+    limits differ from the table's by more than 5 %.
+    """
+    n_r, n_c = flags.k0.shape
+    a0_t = np.full((n_r, n_c), np.nan)
+    s_t = np.full((n_r, n_c), np.nan)
+    kin = None
+    if flags.rigid.any():
+        from .rigid import rigid_kinematics
+
+        kin = rigid_kinematics(data)
+        rc = list(data.rigid_modes)
+        a0_t[:, rc] = np.where(flags.k0[:, rc] & flags.rigid[:, rc], kin.Q0, np.nan)
+        s_t[:, rc] = np.where(flags.slope[:, rc], kin.slope, np.nan)
+        if max(kin.change_Q0, kin.change_slope) > 0.05:
+            import warnings
+
+            # stacklevel: the caller of Constraints.resolve
+            warnings.warn(
+                f"the rigid-body columns {rc} do not follow rigid-body kinematics at "
+                f"k -> 0: the consistent limits differ from the table's by "
+                f"{100 * kin.change_Q0:.1f} % (Q(0)) and {100 * kin.change_slope:.1f} % "
+                f"(slope). Hint: check rigid_modes and the low-k part of the table, or "
+                f"pass rigid_body=False", RuntimeWarning, stacklevel=3)
+    return a0_t, s_t, kin
 
 
 @dataclass(frozen=True, eq=False)
