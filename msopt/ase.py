@@ -248,6 +248,169 @@ def _check_fit(fit: FitResult, structure: Structure):
             raise ValueError(f"hinge-moment rows need Mcc of shape ({d.n_c}, {d.n_c})")
 
 
+def _control_mass(structure: Structure, n_s: int, n_c: int) -> np.ndarray:
+    """``M_sc``, shape (n_s, n_c) (an empty (n_s, 0) without control surfaces)."""
+    return structure.Msc if n_c else np.zeros((n_s, 0))
+
+
+def _structural_terms(fit: FitResult, structure: Structure, flight: FlightCondition):
+    """``M~_s``, ``B~_s`` and ``K~_s`` of the structural equations (Eq. 9-10).
+
+    Raises ValueError when ``M~_s`` is singular (the fit's aerodynamic mass cancels
+    the structural mass).
+    """
+    d = fit.data
+    b = d.b
+    rho, V, q = flight.rho, flight.V, flight.q
+    A0, A1, A2 = fit.A0, fit.A1, fit.A2
+    s_ = d.partition.s
+    Mt = structure.M - 0.5 * rho * b**2 * A2[s_, s_]
+    if np.linalg.cond(Mt) > 1e12:
+        raise ValueError(
+            f"M~ = M - (rho b^2/2) A2_ss (Eq. 10) is singular at rho = {rho:g} (condition "
+            f"{np.linalg.cond(Mt):.3g}): the fit's aerodynamic mass cancels the structural mass"
+        )
+    Bt = structure.B - 0.5 * rho * b * V * A1[s_, s_]
+    Kt = structure.K - q * A0[s_, s_]
+    return Mt, Bt, Kt
+
+
+def _input_forces(fit: FitResult, structure: Structure, flight: FlightCondition,
+                  force_inputs: bool) -> np.ndarray:
+    """The input matrix of the structural equations, ``[K~_sc, B~_sc, -M~_sc, K~_sg,
+    B~_sg]`` (columns ``delta, delta', delta'', w, w'``), then ``I`` for the
+    generalized forces when ``force_inputs``."""
+    d = fit.data
+    b = d.b
+    rho, V, q = flight.rho, flight.V, flight.q
+    A0, A1, A2 = fit.A0, fit.A1, fit.A2
+    part = d.partition
+    s_, c_, g_ = part.s, part.c, part.g
+    Msc = _control_mass(structure, d.n_s, d.n_c)
+    F_in = np.hstack([
+        q * A0[s_, c_], 0.5 * rho * b * V * A1[s_, c_],
+        -(Msc - 0.5 * rho * b**2 * A2[s_, c_]),
+        (q / V) * A0[s_, g_], 0.5 * rho * b * A1[s_, g_],
+    ])
+    if force_inputs:
+        F_in = np.hstack([F_in, np.eye(d.n_s)])
+    return F_in
+
+
+def _state_equation(fit: FitResult, structure: Structure, flight: FlightCondition,
+                    force_inputs: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` and ``B`` of ``x' = A x + B u`` (Eq. 11-12) for the states
+    ``[xi, xi', x_a]`` and the inputs ``[delta, delta', delta'', w, w' (, f)]``."""
+    d = fit.data
+    n_s, n_c, n_g = d.n_s, d.n_c, d.n_g
+    V = flight.V
+    q = flight.q
+    Dm, Em, R = fit.D, fit.E, np.asarray(fit.R)
+    m = R.size
+    s_, c_, g_ = d.partition.s, d.partition.c, d.partition.g
+    Mt, Bt, Kt = _structural_terms(fit, structure, flight)
+    Ds, Es = Dm[s_], Em[:, s_]
+    # input matrices of the structural equation, columns [delta, delta', delta'', w, w']
+    F_in = _input_forces(fit, structure, flight, force_inputs)
+    n_u = 3 * n_c + 2 * n_g + (n_s if force_inputs else 0)
+    Minv = np.linalg.inv(Mt)
+    n_x = 2 * n_s + m
+    A = np.zeros((n_x, n_x))
+    A[:n_s, n_s : 2 * n_s] = np.eye(n_s)
+    A[n_s : 2 * n_s, :n_s] = -Minv @ Kt
+    A[n_s : 2 * n_s, n_s : 2 * n_s] = -Minv @ Bt
+    A[n_s : 2 * n_s, 2 * n_s :] = q * Minv @ Ds
+    A[2 * n_s :, n_s : 2 * n_s] = Es
+    A[2 * n_s :, 2 * n_s :] = (V / d.b) * np.diag(R)
+    B = np.zeros((n_x, n_u))
+    B[n_s : 2 * n_s] = Minv @ F_in
+    # lag-state inputs: E_c delta', E_g w' / V
+    B[2 * n_s :, n_c : 2 * n_c] = Em[:, c_]
+    B[2 * n_s :, 3 * n_c + n_g : 3 * n_c + 2 * n_g] = Em[:, g_] / V
+    return A, B
+
+
+def _sensor_outputs(fit: FitResult, A: np.ndarray, B: np.ndarray, sensors,
+                    modal_outputs: bool) -> tuple[list, list, list]:
+    """The output rows of C and D and their labels: ``xi`` (``modal_outputs``), then
+    the sensors (Eq. 15-16; accelerations through the ``xi''`` rows of A and B)."""
+    d = fit.data
+    n_s = d.n_s
+    n_x, n_u = B.shape
+    m = np.asarray(fit.R).size
+    xi_dd_C = A[n_s : 2 * n_s]
+    xi_dd_D = B[n_s : 2 * n_s]
+    rows_C, rows_D, out_labels = [], [], []
+    if modal_outputs:
+        for i in range(n_s):
+            c = np.zeros(n_x)
+            c[i] = 1.0
+            rows_C.append(c)
+            rows_D.append(np.zeros(n_u))
+            out_labels.append(f"xi[{d.col_labels[i]}]")
+    for sen in sensors:
+        if sen.psi.size != n_s:
+            raise ValueError(f"sensor {sen.name!r}: psi has {sen.psi.size} entries, the model "
+                             f"has {n_s} modes")
+        if sen.kind == "displacement":
+            c, dd = np.r_[sen.psi, np.zeros(n_s + m)], np.zeros(n_u)
+        elif sen.kind == "velocity":
+            c, dd = np.r_[np.zeros(n_s), sen.psi, np.zeros(m)], np.zeros(n_u)
+        else:
+            c, dd = sen.psi @ xi_dd_C, sen.psi @ xi_dd_D
+        rows_C.append(c)
+        rows_D.append(dd)
+        out_labels.append(sen.name)
+    return rows_C, rows_D, out_labels
+
+
+def _hinge_outputs(fit: FitResult, structure: Structure, flight: FlightCondition,
+                   A: np.ndarray, B: np.ndarray,
+                   force_inputs: bool) -> tuple[np.ndarray, np.ndarray, list]:
+    """The hinge-moment output rows ``H_c`` and ``J_c`` (Eq. 13-14) and their labels."""
+    d = fit.data
+    n_s, n_c, n_h = d.n_s, d.n_c, d.n_h
+    b = d.b
+    rho, V, q = flight.rho, flight.V, flight.q
+    A0, A1, A2, Dm = fit.A0, fit.A1, fit.A2, fit.D
+    part = d.partition
+    s_, c_, g_, h_ = part.s, part.c, part.g, part.h
+    Msc = _control_mass(structure, n_s, n_c)
+    xi_dd_C = A[n_s : 2 * n_s]
+    xi_dd_D = B[n_s : 2 * n_s]
+    Mcs_t = Msc.T - 0.5 * rho * b**2 * A2[h_, s_]
+    Mcc_t = structure.Mcc - 0.5 * rho * b**2 * A2[h_, c_]
+    Hc = np.hstack([q * A0[h_, s_], 0.5 * rho * b * V * A1[h_, s_], q * Dm[h_]])
+    Hc = Hc - Mcs_t @ xi_dd_C
+    Jc = np.hstack([
+        q * A0[h_, c_], 0.5 * rho * b * V * A1[h_, c_], -Mcc_t,
+        (q / V) * A0[h_, g_], 0.5 * rho * b * A1[h_, g_],
+        np.zeros((n_h, n_s if force_inputs else 0)),
+    ]) - Mcs_t @ xi_dd_D
+    labels = [f"hinge[{d.row_labels[n_s + i]}]" for i in range(n_h)]
+    return Hc, Jc, labels
+
+
+def _signal_labels(fit: FitResult, m: int, force_inputs: bool) -> tuple[list, list]:
+    """The state and input labels of :func:`ase_model` (Eq. 11-12)."""
+    d = fit.data
+    n_s, n_c, n_g = d.n_s, d.n_c, d.n_g
+    cl = d.col_labels
+    states = (
+        [f"xi[{cl[i]}]" for i in range(n_s)] + [f"xi_dot[{cl[i]}]" for i in range(n_s)]
+        + [f"x_a[{p}]" for p in range(m)]
+    )
+    inputs = (
+        [f"delta[{cl[j]}]" for j in range(n_s, n_s + n_c)]
+        + [f"delta_dot[{cl[j]}]" for j in range(n_s, n_s + n_c)]
+        + [f"delta_ddot[{cl[j]}]" for j in range(n_s, n_s + n_c)]
+        + [f"w[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + n_g)]
+        + [f"w_dot[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + n_g)]
+        + ([f"f[{cl[i]}]" for i in range(n_s)] if force_inputs else [])
+    )
+    return states, inputs
+
+
 def ase_model(
     fit: FitResult,
     structure: Structure,
@@ -287,102 +450,22 @@ def ase_model(
     """
     _check_fit(fit, structure)
     d = fit.data
-    n_s, n_c, n_g, n_h = d.n_s, d.n_c, d.n_g, d.n_h
-    b = d.b
-    rho, V, q = flight.rho, flight.V, flight.q
-    A0, A1, A2, Dm, Em, R = fit.A0, fit.A1, fit.A2, fit.D, fit.E, np.asarray(fit.R)
-    m = R.size
-    part = d.partition
-    s_, c_, g_, h_ = part.s, part.c, part.g, part.h
-    Mt = structure.M - 0.5 * rho * b**2 * A2[s_, s_]
-    if np.linalg.cond(Mt) > 1e12:
-        raise ValueError(
-            f"M~ = M - (rho b^2/2) A2_ss (Eq. 10) is singular at rho = {rho:g} (condition "
-            f"{np.linalg.cond(Mt):.3g}): the fit's aerodynamic mass cancels the structural mass"
-        )
-    Bt = structure.B - 0.5 * rho * b * V * A1[s_, s_]
-    Kt = structure.K - q * A0[s_, s_]
-    Ds, Es = Dm[s_], Em[:, s_]
-    Msc = structure.Msc if n_c else np.zeros((n_s, 0))
-    # input matrices of the structural equation, columns [delta, delta', delta'', w, w']
-    F_in = np.hstack([
-        q * A0[s_, c_], 0.5 * rho * b * V * A1[s_, c_],
-        -(Msc - 0.5 * rho * b**2 * A2[s_, c_]),
-        (q / V) * A0[s_, g_], 0.5 * rho * b * A1[s_, g_],
-    ])
-    if force_inputs:
-        F_in = np.hstack([F_in, np.eye(n_s)])
-    n_u = 3 * n_c + 2 * n_g + (n_s if force_inputs else 0)
-    Minv = np.linalg.inv(Mt)
-    n_x = 2 * n_s + m
-    A = np.zeros((n_x, n_x))
-    A[:n_s, n_s : 2 * n_s] = np.eye(n_s)
-    A[n_s : 2 * n_s, :n_s] = -Minv @ Kt
-    A[n_s : 2 * n_s, n_s : 2 * n_s] = -Minv @ Bt
-    A[n_s : 2 * n_s, 2 * n_s :] = q * Minv @ Ds
-    A[2 * n_s :, n_s : 2 * n_s] = Es
-    A[2 * n_s :, 2 * n_s :] = (V / b) * np.diag(R)
-    B = np.zeros((n_x, n_u))
-    B[n_s : 2 * n_s] = Minv @ F_in
-    # lag-state inputs: E_c delta', E_g w' / V
-    B[2 * n_s :, n_c : 2 * n_c] = Em[:, c_]
-    B[2 * n_s :, 3 * n_c + n_g : 3 * n_c + 2 * n_g] = Em[:, g_] / V
-
-    xi_dd_C = A[n_s : 2 * n_s]
-    xi_dd_D = B[n_s : 2 * n_s]
-    rows_C, rows_D, out_labels = [], [], []
-    if modal_outputs:
-        for i in range(n_s):
-            c = np.zeros(n_x)
-            c[i] = 1.0
-            rows_C.append(c)
-            rows_D.append(np.zeros(n_u))
-            out_labels.append(f"xi[{d.col_labels[i]}]")
-    for sen in sensors:
-        if sen.psi.size != n_s:
-            raise ValueError(f"sensor {sen.name!r}: psi has {sen.psi.size} entries, the model "
-                             f"has {n_s} modes")
-        if sen.kind == "displacement":
-            c, dd = np.r_[sen.psi, np.zeros(n_s + m)], np.zeros(n_u)
-        elif sen.kind == "velocity":
-            c, dd = np.r_[np.zeros(n_s), sen.psi, np.zeros(m)], np.zeros(n_u)
-        else:
-            c, dd = sen.psi @ xi_dd_C, sen.psi @ xi_dd_D
-        rows_C.append(c)
-        rows_D.append(dd)
-        out_labels.append(sen.name)
-    if hinge_outputs and n_h:
-        Mcs_t = Msc.T - 0.5 * rho * b**2 * A2[h_, s_]
-        Mcc_t = structure.Mcc - 0.5 * rho * b**2 * A2[h_, c_]
-        Hc = np.hstack([q * A0[h_, s_], 0.5 * rho * b * V * A1[h_, s_], q * Dm[h_]])
-        Hc = Hc - Mcs_t @ xi_dd_C
-        Jc = np.hstack([
-            q * A0[h_, c_], 0.5 * rho * b * V * A1[h_, c_], -Mcc_t,
-            (q / V) * A0[h_, g_], 0.5 * rho * b * A1[h_, g_],
-            np.zeros((n_h, n_s if force_inputs else 0)),
-        ]) - Mcs_t @ xi_dd_D
-        for i in range(n_h):
+    A, B = _state_equation(fit, structure, flight, force_inputs)
+    n_x, n_u = B.shape
+    m = np.asarray(fit.R).size
+    rows_C, rows_D, out_labels = _sensor_outputs(fit, A, B, sensors, modal_outputs)
+    if hinge_outputs and d.n_h:
+        Hc, Jc, hinge_labels = _hinge_outputs(fit, structure, flight, A, B, force_inputs)
+        for i in range(d.n_h):
             rows_C.append(Hc[i])
             rows_D.append(Jc[i])
-            out_labels.append(f"hinge[{d.row_labels[n_s + i]}]")
+        out_labels += hinge_labels
     C = np.array(rows_C).reshape(len(rows_C), n_x)
     Dmat = np.array(rows_D).reshape(len(rows_D), n_u)
-    cl = d.col_labels
-    states = (
-        [f"xi[{cl[i]}]" for i in range(n_s)] + [f"xi_dot[{cl[i]}]" for i in range(n_s)]
-        + [f"x_a[{p}]" for p in range(m)]
-    )
-    inputs = (
-        [f"delta[{cl[j]}]" for j in range(n_s, n_s + n_c)]
-        + [f"delta_dot[{cl[j]}]" for j in range(n_s, n_s + n_c)]
-        + [f"delta_ddot[{cl[j]}]" for j in range(n_s, n_s + n_c)]
-        + [f"w[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + n_g)]
-        + [f"w_dot[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + n_g)]
-        + ([f"f[{cl[i]}]" for i in range(n_s)] if force_inputs else [])
-    )
+    states, inputs = _signal_labels(fit, m, force_inputs)
     return ASEModel(A=A, B=B, C=C, D=Dmat, state_labels=tuple(states),
                     input_labels=tuple(inputs), output_labels=tuple(out_labels), flight=flight,
-                    n_s=n_s, n_lag_states=m, n_c=n_c, n_g=n_g, fit=fit)
+                    n_s=d.n_s, n_lag_states=m, n_c=d.n_c, n_g=d.n_g, fit=fit)
 
 
 def direct_response(Qfun, structure: Structure, flight: FlightCondition, omega, *, b: float,
