@@ -40,38 +40,29 @@ def _img(path: Path, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
-def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
-    """Write ``report.html`` in ``outdir`` and return its path.
+def _figures(outputs: dict, items) -> list[str]:
+    """A heading and the embedded PNG for each ``(key, title)`` of ``items`` that
+    ``outputs`` holds."""
+    return [f"<h3>{title}</h3>" + _img(outputs[key], title)
+            for key, title in items if key in outputs]
 
-    Parameters
-    ----------
-    outdir : path-like
-        Existing directory to write into.
-    summary : dict
-        The build summary (``BuildResult.summary``, as in ``summary.json``): the keys
-        ``source``, ``units``, ``table``, ``fit``, ``constraints``, ``model``,
-        ``checks``, ``flutter``, ``times_s`` and ``versions`` are read; ``title``,
-        ``weighting_floor`` and ``compare`` are optional.
-    outputs : dict
-        Files written by the build (``BuildResult.outputs``); the PNG figures under
-        ``figure_fit_curves``, ``figure_column_errors``, ``figure_vg_vf``,
-        ``figure_root_locus`` and ``figure_compare``, where present, are embedded.
 
-    Returns
-    -------
-    Path
-        ``outdir / "report.html"``.
-    """
-    s = summary
-    fit = s["fit"]
-    parts = [f"<h1>msopt build: {html.escape(s.get('title') or s['source'])}</h1>"]
+def _source_html(s: dict) -> list[str]:
+    """Title and the table's source, units, size and partition."""
     t = s["table"]
-    parts.append(
+    return [
+        f"<h1>msopt build: {html.escape(s.get('title') or s['source'])}</h1>",
         f"<p>Source <b>{html.escape(s['source'])}</b> ({html.escape(s['units'] or '-')}): "
         f"{t['n_rows']} x {t['n_cols']} terms at {t['n_k']} reduced frequencies, b = {t['b']:g}, "
         f"Mach {t['mach']:g}; partition n_s = {t['n_s']}, n_c = {t['n_c']}, n_g = {t['n_g']}, "
-        f"n_h = {t['n_h']}.</p>")
-    parts.append("<h2>Fit</h2>")
+        f"n_h = {t['n_h']}.</p>",
+    ]
+
+
+def _fit_html(s: dict, outputs: dict) -> list[str]:
+    """The fit: its figures of merit and message, roots, constraints and figures."""
+    fit = s["fit"]
+    parts = ["<h2>Fit</h2>"]
     ok = "" if fit["success"] else ' class="bad"'
     parts.append(_table(
         [["method", fit["method"]],
@@ -96,20 +87,29 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
     if ev:
         parts.append(_table([[k, v] for k, v in ev.items()],
                             ["further constraint", "largest violation (units of Q)"]))
-    for key, title in (("figure_fit_curves", "Fitted curves of the most important terms "
-                        "(largest weighted magnitude)"),
-                       ("figure_column_errors", "eps_t per column")):
-        if key in outputs:
-            parts.append(f"<h3>{title}</h3>" + _img(outputs[key], title))
-    parts.append("<h2>State-space model</h2>")
+    parts += _figures(outputs, (("figure_fit_curves", "Fitted curves of the most important "
+                                 "terms (largest weighted magnitude)"),
+                                ("figure_column_errors", "eps_t per column")))
+    return parts
+
+
+def _model_html(s: dict) -> list[str]:
+    """The state-space model: its size, flight condition and frequency-response check."""
     m = s["model"]
-    parts.append(
+    return [
+        "<h2>State-space model</h2>",
         f"<p>{m['n_states']} states ({m['n_lag_states']} aerodynamic lag states) at V = "
         f"{m['reference_velocity']:g}, rho = {m['rho']:g}, q = {m['dynamic_pressure']:g}; "
         f"inputs {len(m['input_labels'])}, outputs {len(m['output_labels'])}. Frequency-"
         f"response identity against Q~(i omega b/V): max relative error "
-        f"{s['checks']['frequency_response_max_rel_error']:.2e}.</p>")
-    parts.append("<h2>Flutter</h2>")
+        f"{s['checks']['frequency_response_max_rel_error']:.2e}.</p>",
+    ]
+
+
+def _flutter_html(s: dict, outputs: dict) -> list[str]:
+    """Flutter points of both methods, rigid-body modes, roots unstable at the first
+    speed, the state-space error (the paper's Fig. 8 measure), divergence and figures."""
+    parts = ["<h2>Flutter</h2>"]
     rows = []
     for name in ("pk", "statespace"):
         fl = s["flutter"][name]
@@ -122,7 +122,7 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
                          p.get("branch_name"), p.get("mechanism")])
     parts.append(_table(rows, ["method", "speed", "q", "frequency (Hz)", "k", "branch",
                                "mechanism"]))
-    rigid = t.get("rigid_modes") or []
+    rigid = s["table"].get("rigid_modes") or []
     if rigid:
         pkn = (s["flutter"]["pk"] or {}).get("rigid_branches") or []
         parts.append("<p>Rigid-body modes: " + ", ".join(html.escape(r) for r in rigid)
@@ -146,31 +146,69 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
              for d in (s["flutter"][name] or {}).get("divergence") or []]
     if drows:
         parts.append("<h3>Divergence</h3>" + _table(drows, ["method", "speed", "q", "kind"]))
-    for key, title in (("figure_vg_vf", "V-g and V-f (p-k on the table)"),
-                       ("figure_root_locus", "Root locus of the state-space model"),
-                       ("figure_compare", "eps_t against lag states")):
-        if key in outputs:
-            parts.append(f"<h3>{title}</h3>" + _img(outputs[key], title))
+    parts += _figures(outputs, (("figure_vg_vf", "V-g and V-f (p-k on the table)"),
+                                ("figure_root_locus", "Root locus of the state-space model"),
+                                ("figure_compare", "eps_t against lag states")))
+    return parts
+
+
+def _compare_html(c: dict) -> list[str]:
+    """The method comparison: eps_t (and flutter errors) per m and method, and the
+    fewest lag states that meet the targets."""
+    parts = ["<h2>Method comparison</h2>"]
+    fl = any(r.get("flutter_speed_pct") is not None for r in c["rows"])
+    parts.append(_table([[r["m"], r["method"], r["n_lag_states"], r["eps_total"]]
+                         + ([r.get("flutter_speed_pct"), r.get("flutter_frequency_pct")]
+                            if fl else []) + [r["time_s"]] for r in c["rows"]],
+                        ["m", "method", "lag states", "eps_t"]
+                        + (["flutter speed error (%)", "frequency error (%)"] if fl else [])
+                        + ["time (s)"]))
+    for key, label in (("needed", f"eps_t <= {c.get('target')}"),
+                       ("needed_flutter",
+                        f"flutter errors within {c.get('flutter_target')} %")):
+        if c.get(key):
+            parts.append(f"<p>Fewest lag states for {html.escape(label)}: " + ", ".join(
+                f"{html.escape(m)} {n if n is not None else 'not reached'}"
+                for m, n in c[key].items()) + ".</p>")
+    return parts
+
+
+def _run_html(s: dict) -> list[str]:
+    """Step times and package versions."""
+    return [
+        "<h2>Run</h2>",
+        _table([[k, v] for k, v in s["times_s"].items()], ["step", "time (s)"]),
+        _table([[k, v] for k, v in s["versions"].items()], ["package", "version"]),
+    ]
+
+
+def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
+    """Write ``report.html`` in ``outdir`` and return its path.
+
+    Parameters
+    ----------
+    outdir : path-like
+        Existing directory to write into.
+    summary : dict
+        The build summary (``BuildResult.summary``, as in ``summary.json``): the keys
+        ``source``, ``units``, ``table``, ``fit``, ``constraints``, ``model``,
+        ``checks``, ``flutter``, ``times_s`` and ``versions`` are read; ``title``,
+        ``weighting_floor`` and ``compare`` are optional.
+    outputs : dict
+        Files written by the build (``BuildResult.outputs``); the PNG figures under
+        ``figure_fit_curves``, ``figure_column_errors``, ``figure_vg_vf``,
+        ``figure_root_locus`` and ``figure_compare``, where present, are embedded.
+
+    Returns
+    -------
+    Path
+        ``outdir / "report.html"``.
+    """
+    s = summary
+    parts = _source_html(s) + _fit_html(s, outputs) + _model_html(s) + _flutter_html(s, outputs)
     if s.get("compare"):
-        c = s["compare"]
-        parts.append("<h2>Method comparison</h2>")
-        fl = any(r.get("flutter_speed_pct") is not None for r in c["rows"])
-        parts.append(_table([[r["m"], r["method"], r["n_lag_states"], r["eps_total"]]
-                             + ([r.get("flutter_speed_pct"), r.get("flutter_frequency_pct")]
-                                if fl else []) + [r["time_s"]] for r in c["rows"]],
-                            ["m", "method", "lag states", "eps_t"]
-                            + (["flutter speed error (%)", "frequency error (%)"] if fl else [])
-                            + ["time (s)"]))
-        for key, label in (("needed", f"eps_t <= {c.get('target')}"),
-                           ("needed_flutter",
-                            f"flutter errors within {c.get('flutter_target')} %")):
-            if c.get(key):
-                parts.append(f"<p>Fewest lag states for {html.escape(label)}: " + ", ".join(
-                    f"{html.escape(m)} {n if n is not None else 'not reached'}"
-                    for m, n in c[key].items()) + ".</p>")
-    parts.append("<h2>Run</h2>")
-    parts.append(_table([[k, v] for k, v in s["times_s"].items()], ["step", "time (s)"]))
-    parts.append(_table([[k, v] for k, v in s["versions"].items()], ["package", "version"]))
+        parts += _compare_html(s["compare"])
+    parts += _run_html(s)
     doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>msopt report</title>"
            f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>")
     path = Path(outdir) / "report.html"
