@@ -292,6 +292,75 @@ class ComparisonResult:
                 "flutter_target": self.flutter_target, "needed_flutter": self.needed_flutter}
 
 
+def _check_options(lags: list[int], methods, target, jobs, flutter, flutter_target) -> None:
+    """Raise ValueError for a bad option of :func:`compare`, before any work."""
+    if not lags or min(lags) < 1:
+        raise ValueError(f"lags must be positive integers, got {lags}")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
+    if target is not None and not target > 0:
+        raise ValueError(f"target must be > 0, got {target}")
+    if jobs is not None and int(jobs) < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if flutter is None and ("nlp_preserve" in methods or flutter_target is not None):
+        raise ValueError("nlp_preserve and flutter_target need a flutter check (flutter=)")
+    if flutter_target is not None and not flutter_target > 0:
+        raise ValueError(f"flutter_target must be > 0 (percent), got {flutter_target}")
+
+
+def _flutter_baseline(data: AeroData, flutter: FlutterCheck | None, methods):
+    """The p-k flutter point on the table and the points ``nlp_preserve`` keeps.
+
+    Returns ``(baseline, keep)``: ``(None, ())`` without a flutter check; otherwise the
+    first p-k crossing (``flutter.baseline``'s, or one p-k run on the table) and, when
+    ``nlp_preserve`` is among ``methods``, the flutter points of that same p-k run.
+    """
+    if flutter is None:
+        return None, ()
+    from .flutter import pk_flutter
+
+    pk = flutter.baseline
+    if pk is None:
+        pk = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities)
+    baseline = pk.first()
+    if baseline is None:
+        raise ValueError("the flutter check has no p-k flutter point in its sweep")
+    keep = ()
+    if "nlp_preserve" in methods:  # the points to keep, from this one p-k run
+        from .fit import PreserveFlutter
+
+        keep = PreserveFlutter(flutter.structure, flutter.rho,
+                               flutter.velocities).points_of(pk)
+    return baseline, keep
+
+
+def _needed(rows: list, methods, target: float | None) -> dict:
+    """Per method, the fewest lag states with ``eps_total <= target`` (None if none);
+    empty without a target."""
+    needed = {}
+    if target is not None:
+        for mth in methods:
+            ok = [r.n_lag_states for r in rows if r.method == mth
+                  and r.eps_total <= target and np.isfinite(r.eps_total)]
+            needed[mth] = min(ok) if ok else None
+    return needed
+
+
+def _needed_flutter(rows: list, methods, flutter_target: float | None) -> dict:
+    """Per method, the fewest lag states whose flutter speed and frequency errors are
+    both within ``flutter_target`` percent (None if none); empty without a target."""
+    needed_flutter = {}
+    if flutter_target is not None:
+        for mth in methods:
+            ok = [r["n_lag_states"] for r in rows if r["method"] == mth
+                  and r.get("flutter_speed_pct") is not None
+                  and abs(r["flutter_speed_pct"]) <= flutter_target
+                  and abs(r["flutter_frequency_pct"]) <= flutter_target]
+            needed_flutter[mth] = min(ok) if ok else None
+    return needed_flutter
+
+
 def compare(
     data: AeroData | Problem,
     *,
@@ -355,34 +424,8 @@ def compare(
     if methods is None:
         methods = [m for m in METHODS if flutter is not None or m != "nlp_preserve"]
     lags = [int(m) for m in lags]
-    if not lags or min(lags) < 1:
-        raise ValueError(f"lags must be positive integers, got {lags}")
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        raise ValueError(f"unknown method(s) {unknown}; choose from {list(METHODS)}")
-    if target is not None and not target > 0:
-        raise ValueError(f"target must be > 0, got {target}")
-    if jobs is not None and int(jobs) < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs}")
-    if flutter is None and ("nlp_preserve" in methods or flutter_target is not None):
-        raise ValueError("nlp_preserve and flutter_target need a flutter check (flutter=)")
-    if flutter_target is not None and not flutter_target > 0:
-        raise ValueError(f"flutter_target must be > 0 (percent), got {flutter_target}")
-    baseline, keep = None, ()
-    if flutter is not None:
-        from .flutter import pk_flutter
-
-        pk = flutter.baseline
-        if pk is None:
-            pk = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities)
-        baseline = pk.first()
-        if baseline is None:
-            raise ValueError("the flutter check has no p-k flutter point in its sweep")
-        if "nlp_preserve" in methods:  # the points to keep, from this one p-k run
-            from .fit import PreserveFlutter
-
-            keep = PreserveFlutter(flutter.structure, flutter.rho,
-                                   flutter.velocities).points_of(pk)
+    _check_options(lags, methods, target, jobs, flutter, flutter_target)
+    baseline, keep = _flutter_baseline(data, flutter, methods)
     fit = {k: v for k, v in settings_of(fit).items() if k not in SWEPT}
     spec_for(fit, "nlp")  # bad names or values fail here, before any work
     t0 = time.perf_counter()
@@ -391,20 +434,8 @@ def compare(
                      callback=callback)
     order = {mth: i for i, mth in enumerate(METHODS)}
     rows.sort(key=lambda r: (r.m, order[r.method]))
-    needed = {}
-    if target is not None:
-        for mth in methods:
-            ok = [r.n_lag_states for r in rows if r.method == mth
-                  and r.eps_total <= target and np.isfinite(r.eps_total)]
-            needed[mth] = min(ok) if ok else None
-    needed_flutter = {}
-    if flutter_target is not None:
-        for mth in methods:
-            ok = [r["n_lag_states"] for r in rows if r["method"] == mth
-                  and r.get("flutter_speed_pct") is not None
-                  and abs(r["flutter_speed_pct"]) <= flutter_target
-                  and abs(r["flutter_frequency_pct"]) <= flutter_target]
-            needed_flutter[mth] = min(ok) if ok else None
+    needed = _needed(rows, methods, target)
+    needed_flutter = _needed_flutter(rows, methods, flutter_target)
     return ComparisonResult(rows=rows, target=target, needed=needed,
                             wall_time_s=time.perf_counter() - t0, baseline=baseline,
                             flutter_target=flutter_target, needed_flutter=needed_flutter)
