@@ -237,11 +237,33 @@ class _Builder:
 
         self.ca = ca
         self.data, self.table, self.W, self.m = data, table, W, m
-        n_r, n_c, n_k = data.n_rows, data.n_cols, data.n_k
-        self.n_r, self.n_c = n_r, n_c
-        free = fixed_roots is None
-        self.free = free
-        sizes = [("D", n_r * m), ("E", m * n_c), ("R", m if free else 0),
+        self.n_r, self.n_c = data.n_rows, data.n_cols
+        self.free = fixed_roots is None
+        self.settings = settings
+        self._variables(fixed_roots)
+        parts = self._objective()
+        self._fixed_variables()
+        blocks, scales = self._table_constraints(parts)
+        # the NLP has no parameters (an empty p keeps the hess_lag signature)
+        self.p = self.sym.sym("p", 0, 1)
+        self._gauge_and_order(blocks, scales)
+        self._extra_rows(extras, parts, blocks, scales)
+        # the structured Hessian knows every built-in constraint; a Custom one needs AD
+        self.structured = not any(isinstance(c, Custom) for c in extras)
+        self._constraint_vector(blocks, scales)
+        self._variable_bounds(bounds)
+        self.g_fun = ca.Function("g", [self.x, self.p], [self.g])
+        self.obj_fun = ca.Function("f", [self.x], [self.obj_raw])
+        self.block_sizes = [int(b[0].shape[0]) for b in blocks]
+        self._solver = None
+        self._scale = None
+
+    def _variables(self, fixed_roots) -> None:
+        """The unknowns ``x`` (D, E, with free roots R, then A0, A1, A2, each matrix
+        column-major at its slice) and the symbolic approximation ``ap`` over them."""
+        ca = self.ca
+        n_r, n_c, m = self.n_r, self.n_c, self.m
+        sizes = [("D", n_r * m), ("E", m * n_c), ("R", m if self.free else 0),
                  ("A0", n_r * n_c), ("A1", n_r * n_c), ("A2", n_r * n_c)]
         self.slices = {}
         start = 0
@@ -249,50 +271,49 @@ class _Builder:
             self.slices[name] = slice(start, start + n)
             start += n
         self.n_x = start
-        self.expand = bool(settings.expand)
+        self.expand = bool(self.settings.expand)
         # small problems: scalar SX graphs (fast evaluation); large ones: matrix MX
         self.sym = ca.SX if self.expand else ca.MX
         x = self.sym.sym("x", self.n_x)
         self.x = x
         D = ca.reshape(x[self.slices["D"]], n_r, m)
         E = ca.reshape(x[self.slices["E"]], m, n_c)
-        R = x[self.slices["R"]] if free else ca.DM(np.asarray(fixed_roots, dtype=float))
+        if self.free:
+            R = x[self.slices["R"]]
+        else:
+            R = ca.DM(np.asarray(fixed_roots, dtype=float))
         A0 = ca.reshape(x[self.slices["A0"]], n_r, n_c)
         A1 = ca.reshape(x[self.slices["A1"]], n_r, n_c)
         A2 = ca.reshape(x[self.slices["A2"]], n_r, n_c)
-        ap = SymbolicApproximation(A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, data=data)
-        self.ap = ap
+        self.ap = SymbolicApproximation(A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, data=self.data)
 
-        # objective, Eq. 30 squared, from the weighted residual vector
+    def _objective(self) -> dict:
+        """The objective, Eq. 30 squared, from the weighted residual vector (``residual``,
+        ``obj_raw``); returns the real and imaginary parts of Q~ at each tabulated k."""
+        ca, data = self.ca, self.data
         res = []
         parts = {}
-        for ell in range(n_k):
-            re, im = ap.Q(data.k[ell])
+        for ell in range(data.n_k):
+            re, im = self.ap.Q(data.k[ell])
             parts[ell] = (re, im)
-            Wl = ca.DM(W[ell])
+            Wl = ca.DM(self.W[ell])
             res.append(ca.vec(Wl * (re - ca.DM(data.Q[ell].real))))
             res.append(ca.vec(Wl * (im - ca.DM(data.Q[ell].imag))))
         self.residual = ca.vertcat(*res)
-        obj = ca.sumsqr(self.residual)
-        self.obj_raw = obj
+        self.obj_raw = ca.sumsqr(self.residual)
+        return parts
 
-        # constraints: (expr, lb, ub, name, is_equality, kind); each table constraint is
-        # passed to Ipopt divided by its term's scale max(1, max_l |Q_ij|) (rows of
-        # g_scale), so that relative accuracy means the same on small and large terms
-        blocks = []
-        scales = []
-        s_term = np.maximum(1.0, np.abs(data.Q).max(axis=0)).T.ravel()  # column-major
-        # lag-basis rows of the constraints for the structured Hessian: (block, row in
-        # block, i, j, basis row, weight); basis rows beyond the table's at basis_k
-        self.con_terms = []
-        self.basis_k = []
-        t = table
-        # constraints that fix a variable (A0 = Re Q(0) at an exact k = 0, A0 = Q(0) on
-        # rigid-body columns, A2 = 0) are equalities on that variable: Ipopt takes them
-        # as fixed variables (lb = ub), which keeps them out of its linear systems
-        self.fixed = {}  # slice name -> (column-major indices, values)
-        fix_a0 = np.zeros((n_r, n_c), dtype=bool)
-        a0_val = np.zeros((n_r, n_c))
+    def _fixed_variables(self) -> None:
+        """``fixed``: slice name -> (column-major indices, values) of the variables that
+        the table constraints fix.
+
+        Constraints that fix a variable (A0 = Re Q(0) at an exact k = 0, A0 = Q(0) on
+        rigid-body columns, A2 = 0) are equalities on that variable: Ipopt takes them as
+        fixed variables (lb = ub), which keeps them out of its linear systems."""
+        data, t = self.data, self.table
+        self.fixed = {}
+        fix_a0 = np.zeros((self.n_r, self.n_c), dtype=bool)
+        a0_val = np.zeros((self.n_r, self.n_c))
         if t.k0_index >= 0 and data.k[t.k0_index] == 0.0:
             sel = t.k0 & ~t.a0_set
             fix_a0 |= sel
@@ -303,8 +324,26 @@ class _Builder:
             self.fixed["A0"] = (_lin(fix_a0), a0_val.T.ravel()[_lin(fix_a0)])
         if t.a2_zero.any():
             self.fixed["A2"] = (_lin(t.a2_zero), np.zeros(int(t.a2_zero.sum())))
+
+    def _table_constraints(self, parts) -> tuple[list, list]:
+        """The blocks of the table's data-match constraints (Eq. 21-23) and the slope at
+        k = 0 on rigid-body columns, with their row scales.
+
+        A block is ``(expr, lb, ub, name, is_equality, kind)``; each table constraint is
+        passed to Ipopt divided by its term's scale ``max(1, max_l |Q_ij|)`` (rows of
+        ``g_scale``), so that relative accuracy means the same on small and large
+        terms. The lag-basis rows of the constraints are kept for the structured
+        Hessian in ``con_terms``: (block, row in block, i, j, basis row, weight), basis
+        rows beyond the table's at ``basis_k``."""
+        ca, data, t = self.ca, self.data, self.table
+        n_k = data.n_k
+        blocks = []
+        scales = []
+        s_term = np.maximum(1.0, np.abs(data.Q).max(axis=0)).T.ravel()  # column-major
+        self.con_terms = []
+        self.basis_k = []
         for ell in range(n_k):
-            re_mask = np.zeros((n_r, n_c), dtype=bool)
+            re_mask = np.zeros((self.n_r, self.n_c), dtype=bool)
             if t.k0_index == ell and data.k[ell] != 0.0:
                 re_mask |= t.k0 & ~t.a0_set
             re_mask |= t.kf_index == ell
@@ -325,54 +364,62 @@ class _Builder:
         if t.slope_set.any():  # rigid-body columns: slope at k = 0
             idx = _lin(t.slope_set)
             self._terms_rows(len(blocks), idx, 2 * n_k)
-            blocks.append((ap.slope_at_zero()[idx] - ca.DM(t.slope_target.T.ravel()[idx]),
+            blocks.append((self.ap.slope_at_zero()[idx] - ca.DM(t.slope_target.T.ravel()[idx]),
                            0.0, 0.0, "slope at k=0 (rigid body)", True, "table"))
             scales.append(s_term[idx])
-        # gauge: balanced norms of each column of D and row of E; the NLP has no
-        # parameters (an empty p keeps the hess_lag signature)
-        self.p = self.sym.sym("p", 0, 1)
-        gauge = ca.sum1(D**2).T - ca.sum2(E**2)
+        return blocks, scales
+
+    def _gauge_and_order(self, blocks, scales) -> None:
+        """Append the gauge (balanced norms of each column of D and row of E) and, with
+        free roots, their ordering with the minimum relative gap."""
+        ca, ap, m = self.ca, self.ap, self.m
+        gauge = ca.sum1(ap.D**2).T - ca.sum2(ap.E**2)
         blocks.append((gauge, 0.0, 0.0, "gauge", True, "gauge"))
         scales.append(np.ones(m))
-        lo, hi = bounds
-        if free and m > 1:
-            order = (1 + _gap(settings)) * R[: m - 1] - R[1:]
+        if self.free and m > 1:
+            order = (1 + _gap(self.settings)) * ap.R[: m - 1] - ap.R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
             scales.append(np.ones(m - 1))
+
+    def _extra_rows(self, extras, parts, blocks, scales) -> None:
+        """Append the blocks of the extra constraints (rows scaled by ``max(1, max |Q|)``);
+        ``linear`` keeps their :class:`~msopt.fit.linear.LinearRows`, in order, and
+        ``n_extra`` counts their blocks."""
         n_before = len(blocks)
-        q_max = max(1.0, float(np.abs(data.Q).max()))
+        q_max = max(1.0, float(np.abs(self.data.Q).max()))
         self._blocks = blocks  # the extras' structured rows are numbered from here
         self.linear = []  # the extras' LinearRows, in order
         for c in extras:
-            new = self._extra(c, ap, parts)
+            new = self._extra(c, self.ap, parts)
             blocks.extend(new)
             scales.extend(np.full(b[0].shape[0], q_max) for b in new)
         self.n_extra = len(blocks) - n_before
-        # the structured Hessian knows every built-in constraint; a Custom one needs AD
-        self.structured = not any(isinstance(c, Custom) for c in extras)
+
+    def _constraint_vector(self, blocks, scales) -> None:
+        """The constraint vector ``g``, its bounds and its scaled form ``g / g_scale``
+        handed to Ipopt."""
+        ca = self.ca
         self.blocks = blocks
         self.g_scale = np.concatenate(scales)
-
         g = ca.vertcat(*[b[0] for b in blocks])
         self.lbg = np.concatenate([np.broadcast_to(b[1], b[0].shape[0]) for b in blocks])
         self.ubg = np.concatenate([np.broadcast_to(b[2], b[0].shape[0]) for b in blocks])
         self.g = g
         self.g_scaled = g / ca.DM(self.g_scale)
         self.lbg_scaled, self.ubg_scaled = self.lbg / self.g_scale, self.ubg / self.g_scale
+
+    def _variable_bounds(self, bounds) -> None:
+        """``lbx``, ``ubx``: the root bounds ``(lo, hi)`` on free roots, and the fixed
+        variables as ``lb = ub``."""
+        lo, hi = bounds
         self.lbx = np.full(self.n_x, -np.inf)
         self.ubx = np.full(self.n_x, np.inf)
-        if free:
+        if self.free:
             self.lbx[self.slices["R"]] = lo
             self.ubx[self.slices["R"]] = hi
         for name, (idx, val) in self.fixed.items():
             pos = self.slices[name].start + np.asarray(idx, dtype=int)
             self.lbx[pos] = self.ubx[pos] = val
-        self.g_fun = ca.Function("g", [x, self.p], [g])
-        self.obj_fun = ca.Function("f", [x], [obj])
-        self.block_sizes = [int(b[0].shape[0]) for b in blocks]
-        self.settings = settings
-        self._solver = None
-        self._scale = None
 
     def _row(self, part: str, k: float) -> int:
         """Lag-basis row of the real or imaginary part at k (a table row when k is
