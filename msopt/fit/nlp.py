@@ -845,6 +845,85 @@ def fit_nlp(
     import casadi  # noqa: F401  (fail early with a clear ImportError)
 
     t0 = time.perf_counter()
+    problem = _checked_inputs(data, roots=roots, lags=lags, constraints=constraints,
+                              weighting=weighting, free_roots=free_roots,
+                              root_bounds=root_bounds, starts=starts, extra=extra,
+                              settings=settings)
+    builder = _Builder(data, problem.table, problem.W, problem.m,
+                       None if problem.free_roots else problem.roots, problem.extra,
+                       problem.settings, (problem.lo, problem.hi))
+    _check_unknowns(builder, problem)
+    records, candidates = _run_starts(problem, builder, seed, warm_start, callback)
+    best = _best_of(candidates)
+    msg = _message(best, problem.settings)
+    if not best.converged:
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+    return _result(problem, builder, best, records, msg, t0)
+
+
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """The checked inputs of one :func:`fit_nlp` call, shared by all its starts."""
+
+    data: AeroData
+    table: ConstraintTable
+    W: np.ndarray
+    weighting: str
+    extra: tuple  # the extra constraints, PreserveFlutter expanded into its points
+    roots: np.ndarray  # the first start's roots
+    free_roots: bool
+    lo: float  # bounds of free roots
+    hi: float
+    starts: int
+    settings: NLPSettings  # with min_gap resolved (_gap)
+
+    @property
+    def m(self) -> int:
+        """Number of roots."""
+        return self.roots.size
+
+    @property
+    def root_box(self) -> tuple[float, float, float] | None:
+        """``(lo, hi, min_gap)`` of the projection over free roots; None for fixed ones."""
+        return (self.lo, self.hi, self.settings.min_gap) if self.free_roots else None
+
+    @property
+    def feas_tol(self) -> float:
+        """Absolute feasibility tolerance, ``feasibility_tol * max(1, max |Q|)``."""
+        return self.settings.feasibility_tol * max(1.0, float(np.abs(self.data.Q).max()))
+
+    @property
+    def scale_floor(self) -> float:
+        """Floor of the objective's scale (1e-12 of the weighted table's squared norm), for
+        a warm start at eps_t = 0."""
+        return 1e-12 * float(np.sum((self.W * np.abs(self.data.Q)) ** 2)) + 1e-300
+
+
+@dataclass(frozen=True, eq=False)
+class _Candidate:
+    """One start's point that may become the result: Ipopt's (polished) point, or the
+    start's warm start where that is feasible and Ipopt's point is not or lies above it
+    (the result is never worse than a feasible warm start)."""
+
+    x: np.ndarray  # the point (builder layout)
+    eps_total: float
+    converged: bool  # Ipopt converged (the start record's success)
+    feasible: bool
+    violation: float  # largest constraint violation
+    extra_violations: dict  # per extra constraint
+    status: str  # Ipopt's return status
+    iterations: int  # Ipopt's iterations
+    start: int  # index of the start
+    projected: bool  # Ipopt started at a projected optimum
+    warm_start_eps: float
+    fell_back: bool = False  # the warm start is kept because Ipopt did not converge
+    ipopt_eps: float | None = None  # Ipopt's eps_t where the warm start is kept instead
+
+
+def _checked_inputs(data, *, roots, lags, constraints, weighting, free_roots, root_bounds,
+                    starts, extra, settings) -> _Problem:
+    """:func:`fit_nlp`'s inputs checked and resolved: the constraint table and weights,
+    the extra constraints, the first roots, the root bounds and the minimum gap."""
     settings = settings or NLPSettings()
     table, W, wname = prepare(data, constraints, weighting)
     extra = tuple(x for c in extra
@@ -858,6 +937,20 @@ def fit_nlp(
         raise ValueError(f"starts must be >= 1, got {starts}")
     if starts > 1 and not free_roots:
         raise ValueError("starts > 1 needs free_roots=True (fixed roots have one warm start)")
+    lo, hi = _root_bounds(data, table, extra, free_roots, root_bounds)
+    settings = replace(settings, min_gap=_gap(settings))
+    if free_roots and roots is None and lo < hi < 0:
+        R0 = initial_free_roots(data, m, lo, hi, settings.min_gap)
+    if free_roots:
+        _check_free_roots(R0, lo, hi, settings.min_gap)
+    return _Problem(data=data, table=table, W=W, weighting=wname, extra=extra, roots=R0,
+                    free_roots=bool(free_roots), lo=lo, hi=hi, starts=starts,
+                    settings=settings)
+
+
+def _root_bounds(data, table, extra, free_roots, root_bounds) -> tuple[float, float]:
+    """``(lo, hi)`` of free roots: ``root_bounds``, a :class:`RootBounds` in ``extra``, or
+    :func:`default_root_bounds`."""
     rb = [c for c in extra if isinstance(c, RootBounds)]
     if rb and not free_roots:
         raise ValueError("RootBounds applies only with free_roots=True")
@@ -866,189 +959,251 @@ def fit_nlp(
             raise ValueError("give root bounds once: root_bounds or one RootBounds")
         root_bounds = (rb[0].lower, rb[0].upper)
     lo, hi = root_bounds if root_bounds is not None else default_root_bounds(data, table)
-    lo, hi = float(lo), float(hi)
-    settings = replace(settings, min_gap=_gap(settings))
-    if free_roots and roots is None and lo < hi < 0:
-        R0 = initial_free_roots(data, m, lo, hi, settings.min_gap)
-    if free_roots:
-        if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi or hi >= 0:
-            raise ValueError(
-                f"root bounds must satisfy lo < hi < 0 (stable, distinct roots); got "
-                f"({lo:g}, {hi:g})"
-            )
-        if (R0 < lo).any() or (R0 > hi).any():
-            raise ValueError(
-                f"initial roots {R0.tolist()} lie outside the root bounds [{lo:g}, {hi:g}]"
-            )
-        if m > 1 and not np.all(R0[1:] <= (1 + settings.min_gap) * R0[:-1]):
-            raise ValueError(
-                f"initial roots {R0.tolist()} are closer than the minimum relative gap "
-                f"{settings.min_gap:g} (NLPSettings.min_gap)"
-            )
-        if m > 1 and lo > hi * (1 + settings.min_gap) ** (m - 1):
-            raise ValueError(
-                f"{m} roots with relative gap {settings.min_gap:g} do not fit in "
-                f"[{lo:g}, {hi:g}]"
-            )
+    return float(lo), float(hi)
 
-    builder = _Builder(data, table, W, m, None if free_roots else R0, extra, settings, (lo, hi))
+
+def _check_free_roots(R0, lo: float, hi: float, gap: float) -> None:
+    """Bounds ``lo < hi < 0`` that hold the first roots ``R0`` and room for all of them at
+    the minimum relative gap."""
+    m = R0.size
+    if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi or hi >= 0:
+        raise ValueError(
+            f"root bounds must satisfy lo < hi < 0 (stable, distinct roots); got "
+            f"({lo:g}, {hi:g})"
+        )
+    if (R0 < lo).any() or (R0 > hi).any():
+        raise ValueError(
+            f"initial roots {R0.tolist()} lie outside the root bounds [{lo:g}, {hi:g}]"
+        )
+    if m > 1 and not np.all(R0[1:] <= (1 + gap) * R0[:-1]):
+        raise ValueError(
+            f"initial roots {R0.tolist()} are closer than the minimum relative gap "
+            f"{gap:g} (NLPSettings.min_gap)"
+        )
+    if m > 1 and lo > hi * (1 + gap) ** (m - 1):
+        raise ValueError(
+            f"{m} roots with relative gap {gap:g} do not fit in "
+            f"[{lo:g}, {hi:g}]"
+        )
+
+
+def _check_unknowns(builder: _Builder, problem: _Problem) -> None:
+    """No more free unknowns (variables less equality constraints) than weighted data
+    equations."""
     n_eq = int(sum(n for b, n in zip(builder.blocks, builder.block_sizes, strict=True) if b[4]))
     n_unknown = builder.n_x
-    n_data = 2 * int(np.count_nonzero(W))
+    n_data = 2 * int(np.count_nonzero(problem.W))
     if n_unknown - n_eq > n_data:
         raise ValueError(
             f"fewer weighted data equations ({n_data}) than free unknowns "
             f"({n_unknown} - {n_eq} equality constraints = {n_unknown - n_eq}): too many roots "
-            f"({m}) for the table; use fewer roots or more tabulated k"
+            f"({problem.m}) for the table; use fewer roots or more tabulated k"
         )
 
+
+def _run_starts(problem: _Problem, builder: _Builder, seed, warm_start, callback):
+    """Every start solved in turn: the start records and the candidates, in start order."""
     # the linear extra constraints, prepared once for every start's projection
     linear = RowConstraints(builder.linear) if builder.linear else None
-    rng = np.random.default_rng(seed)
-    start_roots = [R0] + [_start_roots(data, table, m, lo, hi, settings.min_gap, rng)
-                          for _ in range(starts - 1)]
-    scale_floor = 1e-12 * float(np.sum((W * np.abs(data.Q)) ** 2)) + 1e-300
-    feas_tol = settings.feasibility_tol * max(1.0, float(np.abs(data.Q).max()))
-    records = []
-    best = None
-    for s_idx, rs in enumerate(start_roots):
-        ts = time.perf_counter()
-        if warm_start is not None and s_idx == 0:
-            ws = warm_start
-            same = ws.R.size == m and np.allclose(np.sort(ws.R), np.sort(rs))
-            if ws.method == "roger" or not same:
-                raise ValueError("warm_start must be a minimum-state fit with the same roots")
-        else:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                ws = fit_als(data, roots=rs, constraints=table, weighting=W,
-                             max_cycles=settings.warm_start_cycles, rtol=1e-10)
-        at_optimum = False
-        if settings.varpro_max_iter:
-            ws, at_optimum = _projected(data, table, W, ws, settings.varpro_max_iter,
-                                        (lo, hi, settings.min_gap) if free_roots else None,
-                                        linear)
-            # a Custom constraint is not in the projection: its point is no optimum
-            at_optimum = at_optimum and builder.structured
-        x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
-        ws_viol, ws_extra_v = builder.violations(x0)
-        ws_feasible = ws_viol <= feas_tol
-        scale = max(ws.eps_total**2, scale_floor)
-        solver = builder.solver(scale, warm=at_optimum)
-        # at a projected optimum Ipopt solves in Jacobi-scaled variables; from an ALS
-        # start it stays in x (there the scaling made it slower: fighter m = 12, gap
-        # 0.35 from 200 projection steps, 3000 iterations against 1915)
-        if at_optimum:
-            sigma = builder.variable_scale(x0, scale)
-            args = {"x0": x0 / sigma, "p": sigma, "lbx": builder.lbx / sigma,
-                    "ubx": builder.ubx / sigma}
-        else:
-            sigma = 1.0
-            args = {"x0": x0, "p": np.zeros(0), "lbx": builder.lbx, "ubx": builder.ubx}
-        with ipopt_interruptible():  # Ctrl-C ends the solve and raises KeyboardInterrupt
-            sol = solver(**args, lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
-        stats = solver.stats()
-        x = sigma * np.asarray(sol["x"]).ravel()
-        viol, extra_v = builder.violations(x)
-        eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
-        if not extra:
-            # polish: for Ipopt's D, E, R the coefficients that meet the table constraints
-            # exactly are a linear least-squares solve (Eq. 21-23); it also makes a point
-            # where Ipopt stopped early (iteration cap) feasible, so no progress is lost
-            xp, eps_p = _polish(builder, data, table, W, x)
-            vp, _ = builder.violations(xp)
-            if vp <= feas_tol and (viol > feas_tol or eps_p <= eps * (1 + 1e-6) + 1e-300):
-                x, eps, viol = xp, eps_p, vp
-        status = str(stats.get("return_status", "unknown"))
-        ok = bool(stats.get("success", False))
-        # Ipopt started at an optimum (the projected warm start often is one) may end a
-        # round-off above it or find no direction that lowers it: that confirms it
-        feasible = viol <= feas_tol
-        at_start = feasible and eps <= ws.eps_total * (1 + 1e-6)
-        converged = (ok and feasible) or (
-            at_start and status == "Search_Direction_Becomes_Too_Small")
-        rec = StartRecord(
-            start=int(s_idx), initial_roots=rs, warm_start_eps=float(ws.eps_total),
-            eps_total=float(eps), roots=builder.unpack(x)[2], status=str(status),
-            success=bool(converged), iterations=int(stats.get("iter_count", 0)),
-            constraint_violation=float(viol), time_s=time.perf_counter() - ts,
-        )
+    start_roots = _start_root_sets(problem, seed)
+    records, candidates = [], []
+    for index, roots in enumerate(start_roots):
+        rec, cand = _solve_start(problem, builder, linear, index, roots,
+                                 warm_start if index == 0 else None)
         records.append(rec)
         if callback is not None:
-            callback(s_idx, len(start_roots), rec)
-        log.info("start %d: warm start eps %.6g -> NLP eps %.6g (%s)", s_idx, ws.eps_total, eps,
-                 status)
-        cand = {"x": x, "eps": eps, "ok": converged, "feasible": feasible, "status": status,
-                "stats": stats, "ws": ws, "ws_feasible": ws_feasible, "extra_v": extra_v,
-                "viol": viol, "start": s_idx, "projected": at_optimum}
-        # the warm start is a candidate too: the result is never worse than it
-        if ws_feasible and (not feasible or eps > ws.eps_total):
-            cand.update(x=x0, eps=float(ws.eps_total), feasible=True, viol=ws_viol,
-                        extra_v=ws_extra_v, fell_back=not converged,
-                        ipopt_eps=eps)
+            callback(index, len(start_roots), rec)
+        log.info("start %d: warm start eps %.6g -> NLP eps %.6g (%s)", index,
+                 rec.warm_start_eps, rec.eps_total, rec.status)
+        candidates.append(cand)
+    return records, candidates
+
+
+def _start_root_sets(problem: _Problem, seed) -> list[np.ndarray]:
+    """The roots of each start: the first roots, then ``starts - 1`` random sets drawn
+    with ``seed`` (:func:`_start_roots`)."""
+    p = problem
+    rng = np.random.default_rng(seed)
+    return [p.roots] + [_start_roots(p.data, p.table, p.m, p.lo, p.hi, p.settings.min_gap, rng)
+                        for _ in range(p.starts - 1)]
+
+
+def _warm_start_of(problem: _Problem, roots, warm_start):
+    """The warm start at ``roots``: ``warm_start`` where given (its roots must be
+    ``roots``), else an ALS fit with the same constraints and weights."""
+    p = problem
+    if warm_start is not None:
+        ws = warm_start
+        same = ws.R.size == p.m and np.allclose(np.sort(ws.R), np.sort(roots))
+        if ws.method == "roger" or not same:
+            raise ValueError("warm_start must be a minimum-state fit with the same roots")
+        return ws
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return fit_als(p.data, roots=roots, constraints=p.table, weighting=p.W,
+                       max_cycles=p.settings.warm_start_cycles, rtol=1e-10)
+
+
+def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots,
+                 warm_start) -> tuple[StartRecord, _Candidate]:
+    """One start: its warm start, refined by variable projection (continued into the
+    linear extra constraints), then Ipopt from there; its record and its candidate."""
+    ts = time.perf_counter()
+    p, settings = problem, problem.settings
+    feas_tol = p.feas_tol
+    ws = _warm_start_of(p, roots, warm_start)
+    at_optimum = False
+    if settings.varpro_max_iter:
+        ws, at_optimum = _projected(p.data, p.table, p.W, ws, settings.varpro_max_iter,
+                                    p.root_box, linear)
+        # a Custom constraint is not in the projection: its point is no optimum
+        at_optimum = at_optimum and builder.structured
+    x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
+    ws_viol, ws_extra_v = builder.violations(x0)
+    ws_feasible = ws_viol <= feas_tol
+    x, stats = _ipopt(builder, x0, max(ws.eps_total**2, p.scale_floor), at_optimum)
+    viol, extra_v = builder.violations(x)
+    eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
+    if not p.extra:
+        x, eps, viol = _polished(p, builder, x, eps, viol, feas_tol)
+    status = str(stats.get("return_status", "unknown"))
+    ok = bool(stats.get("success", False))
+    # Ipopt started at an optimum (the projected warm start often is one) may end a
+    # round-off above it or find no direction that lowers it: that confirms it
+    feasible = viol <= feas_tol
+    at_start = feasible and eps <= ws.eps_total * (1 + 1e-6)
+    converged = (ok and feasible) or (
+        at_start and status == "Search_Direction_Becomes_Too_Small")
+    rec = StartRecord(
+        start=int(index), initial_roots=roots, warm_start_eps=float(ws.eps_total),
+        eps_total=float(eps), roots=builder.unpack(x)[2], status=str(status),
+        success=bool(converged), iterations=int(stats.get("iter_count", 0)),
+        constraint_violation=float(viol), time_s=time.perf_counter() - ts,
+    )
+    cand = _Candidate(
+        x=x, eps_total=eps, converged=converged, feasible=feasible, violation=viol,
+        extra_violations=extra_v, status=status, iterations=int(stats.get("iter_count", 0)),
+        start=index, projected=at_optimum, warm_start_eps=float(ws.eps_total),
+    )
+    # the warm start is a candidate too: the result is never worse than it
+    if ws_feasible and (not feasible or eps > ws.eps_total):
+        cand = replace(cand, x=x0, eps_total=float(ws.eps_total), feasible=True,
+                       violation=ws_viol, extra_violations=ws_extra_v,
+                       fell_back=not converged, ipopt_eps=eps)
+    return rec, cand
+
+
+def _ipopt(builder: _Builder, x0, scale: float, at_optimum: bool):
+    """Ipopt from ``x0`` on the objective divided by ``scale``: the point where it
+    stopped and its statistics (``solver.stats()``)."""
+    solver = builder.solver(scale, warm=at_optimum)
+    # at a projected optimum Ipopt solves in Jacobi-scaled variables; from an ALS
+    # start it stays in x (there the scaling made it slower: fighter m = 12, gap
+    # 0.35 from 200 projection steps, 3000 iterations against 1915)
+    if at_optimum:
+        sigma = builder.variable_scale(x0, scale)
+        args = {"x0": x0 / sigma, "p": sigma, "lbx": builder.lbx / sigma,
+                "ubx": builder.ubx / sigma}
+    else:
+        sigma = 1.0
+        args = {"x0": x0, "p": np.zeros(0), "lbx": builder.lbx, "ubx": builder.ubx}
+    with ipopt_interruptible():  # Ctrl-C ends the solve and raises KeyboardInterrupt
+        sol = solver(**args, lbg=builder.lbg_scaled, ubg=builder.ubg_scaled)
+    return sigma * np.asarray(sol["x"]).ravel(), solver.stats()
+
+
+def _polished(problem: _Problem, builder: _Builder, x, eps: float, viol: float,
+              feas_tol: float):
+    """Ipopt's point with its coefficients polished (:func:`_polish`) where that is
+    feasible and no worse, or feasible where Ipopt's point is not: the point, eps_t and
+    largest violation.
+
+    For Ipopt's D, E, R the coefficients that meet the table constraints exactly are a
+    linear least-squares solve (Eq. 21-23); it also makes a point where Ipopt stopped
+    early (iteration cap) feasible, so no progress is lost."""
+    xp, eps_p = _polish(builder, problem.data, problem.table, problem.W, x)
+    vp, _ = builder.violations(xp)
+    if vp <= feas_tol and (viol > feas_tol or eps_p <= eps * (1 + 1e-6) + 1e-300):
+        return xp, eps_p, vp
+    return x, eps, viol
+
+
+def _best_of(candidates: list[_Candidate]) -> _Candidate:
+    """The best candidate (:func:`_better`); the first of equals."""
+    best = None
+    for cand in candidates:
         if best is None or _better(cand, best):
             best = cand
+    return best
 
-    D, E, R, A0, A1, A2 = builder.unpack(best["x"])
-    D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
-    order = np.argsort(-R, kind="stable")
-    D, E, R = D[:, order], E[order], R[order]
-    st = best["stats"]
-    if not best["ok"] and best["projected"] and best["feasible"]:
-        msg = (
-            f"Ipopt status {best['status']}: it did not confirm the projected optimum "
+
+def _message(best: _Candidate, settings: NLPSettings) -> str:
+    """The fit's message: Ipopt's status and, where it did not converge, why and a hint."""
+    if not best.converged and best.projected and best.feasible:
+        return (
+            f"Ipopt status {best.status}: it did not confirm the projected optimum "
             f"within {min(settings.max_iter, WARM_MAX_ITER)} iterations; the result is the "
-            f"best feasible point, eps_t {best['eps']:.6g}, where no projection step lowers "
+            f"best feasible point, eps_t {best.eps_total:.6g}, where no projection step lowers "
             f"eps_t. Hint: nearly dependent constraints make Ipopt's steps ill-conditioned "
             f"(e.g. a flutter point at a k next to a match point k_f, k_g: move the match "
             f"point or drop one of the two)"
         )
-    elif best.get("fell_back"):
-        msg = (
-            f"Ipopt status {best['status']}: its point was infeasible or worse than the warm "
+    if best.fell_back:
+        return (
+            f"Ipopt status {best.status}: its point was infeasible or worse than the warm "
             f"start; the result is the warm start. Hint: raise NLPSettings.max_iter, try "
             f"more starts, or check the constraints"
         )
-    elif best["ok"]:
-        msg = f"Ipopt: {best['status']}"
-        if best["status"] == "Search_Direction_Becomes_Too_Small":
+    if best.converged:
+        msg = f"Ipopt: {best.status}"
+        if best.status == "Search_Direction_Becomes_Too_Small":
             msg += " at the warm start (no direction lowers eps_t: it is the optimum)"
-        if "ipopt_eps" in best:
-            rel = (best["ipopt_eps"] - best["eps"]) / max(best["eps"], 1e-300)
+        if best.ipopt_eps is not None:
+            rel = (best.ipopt_eps - best.eps_total) / max(best.eps_total, 1e-300)
             if rel <= 1e-6:
                 msg += (f", the optimum confirmed (Ipopt's point and the warm start agree "
                         f"to {rel:.1g} in eps_t)")
             else:
-                msg += (f"; it converged to eps_t {best['ipopt_eps']:.6g}, above the warm "
-                        f"start's {best['eps']:.6g}, which is kept as the result")
-    elif not best["feasible"]:
-        msg = (
-            f"Ipopt status {best['status']}: no feasible point found (largest constraint "
-            f"violation {best['viol']:.3g}). Hint: the constraint set may be infeasible or "
+                msg += (f"; it converged to eps_t {best.ipopt_eps:.6g}, above the warm "
+                        f"start's {best.eps_total:.6g}, which is kept as the result")
+        return msg
+    if not best.feasible:
+        return (
+            f"Ipopt status {best.status}: no feasible point found (largest constraint "
+            f"violation {best.violation:.3g}). Hint: the constraint set may be infeasible or "
             f"contradictory; drop or relax constraints"
         )
-    else:
-        msg = (
-            f"Ipopt status {best['status']}: not converged; the result is the best feasible "
-            f"point found. Hint: raise NLPSettings.max_iter or try more starts"
-        )
-    if not best["ok"]:
-        warnings.warn(msg, RuntimeWarning, stacklevel=3)
-    ipopt = SolverStats(
-        status=str(best["status"]), iterations=int(st.get("iter_count", 0)),
-        objective=float(best["eps"]) ** 2, constraint_violation=float(best["viol"]),
-        time_s=float(records[best["start"]].time_s),  # ALS warm start and Ipopt
+    return (
+        f"Ipopt status {best.status}: not converged; the result is the best feasible "
+        f"point found. Hint: raise NLPSettings.max_iter or try more starts"
     )
+
+
+def _result(problem: _Problem, builder: _Builder, best: _Candidate, records, msg: str,
+            t0: float) -> FitResult:
+    """The fit result at the best candidate, in the balanced gauge with its roots sorted
+    nearest zero first."""
+    p = problem
+    D, E, R, A0, A1, A2 = builder.unpack(best.x)
+    D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
+    order = np.argsort(-R, kind="stable")
+    D, E, R = D[:, order], E[order], R[order]
+    ipopt = SolverStats(
+        status=str(best.status), iterations=int(best.iterations),
+        objective=float(best.eps_total) ** 2, constraint_violation=float(best.violation),
+        time_s=float(records[best.start].time_s),  # ALS warm start and Ipopt
+    )
+    free, gap = p.free_roots, p.settings.min_gap
     return finish_result(
-        data=data, table=table, W=W, weighting=wname, A0=A0, A1=A1, A2=A2, D=D, E=E, R=R,
-        roots=R, method="nlp", history=[], success=best["ok"], message=msg,
-        nit=ipopt.iterations, time_s=time.perf_counter() - t0, status=best["status"],
-        solver_status=best["status"], ipopt=ipopt, starts=records,
-        extra_violations=best["extra_v"], warm_start_eps=float(best["ws"].eps_total),
-        free_roots=bool(free_roots), best_start=int(best["start"]),
-        root_activity=root_activity(R, lo, hi, settings.min_gap) if free_roots else [],
-        root_bounds=(lo, hi) if free_roots else None,
-        min_gap=float(settings.min_gap) if free_roots else None,
+        data=p.data, table=p.table, W=p.W, weighting=p.weighting, A0=A0, A1=A1, A2=A2,
+        D=D, E=E, R=R, roots=R, method="nlp", history=[], success=best.converged,
+        message=msg, nit=ipopt.iterations, time_s=time.perf_counter() - t0,
+        status=best.status, solver_status=best.status, ipopt=ipopt, starts=records,
+        extra_violations=best.extra_violations, warm_start_eps=float(best.warm_start_eps),
+        free_roots=bool(free), best_start=int(best.start),
+        root_activity=root_activity(R, p.lo, p.hi, gap) if free else [],
+        root_bounds=(p.lo, p.hi) if free else None,
+        min_gap=float(gap) if free else None,
     )
 
 
@@ -1155,10 +1310,11 @@ def _polish(builder, data, table, W, x):
     return builder.pack(D, E, R, a[..., 0], a[..., 1], a[..., 2]), sysR.eps_total(v)
 
 
-def _better(a, b) -> bool:
-    """Feasible beats infeasible; then lower eps_t."""
-    if a["feasible"] != b["feasible"]:
-        return a["feasible"]
-    if a["feasible"]:
-        return a["eps"] < b["eps"]
-    return a["viol"] < b["viol"]
+def _better(a: _Candidate, b: _Candidate) -> bool:
+    """Feasible beats infeasible; then lower eps_t (among infeasible ones, the smaller
+    largest violation)."""
+    if a.feasible != b.feasible:
+        return a.feasible
+    if a.feasible:
+        return a.eps_total < b.eps_total
+    return a.violation < b.violation
