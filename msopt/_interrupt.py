@@ -52,7 +52,26 @@ def ipopt_interruptible():
 
 def stop_callback(n_x: int, n_g: int, n_p: int = 0):
     """An Ipopt iteration callback that stops the solve once SIGINT was recorded (it
-    reads nothing of the iterate: the buffers are not copied)."""
+    reads nothing of the iterate: the buffers are not copied).
+
+    CasADi calls an iteration callback with every output of ``nlpsol``; its inputs'
+    sizes must match the NLP's, so they are given here.
+
+    Parameters
+    ----------
+    n_x : int
+        Number of NLP variables (the size of ``x`` and ``lam_x``).
+    n_g : int
+        Number of NLP constraints (the size of ``g`` and ``lam_g``).
+    n_p : int, optional
+        Number of NLP parameters (the size of ``p`` and ``lam_p``). Default 0.
+
+    Returns
+    -------
+    casadi.Callback
+        For the solver option ``iteration_callback``; it returns 1 (stop) once SIGINT
+        was recorded by :func:`ipopt_interruptible`, else 0.
+    """
     import casadi as ca
 
     class StopCallback(ca.Callback):

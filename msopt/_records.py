@@ -18,6 +18,7 @@ class Record:
         raise KeyError(key)
 
     def keys(self) -> list[str]:
+        """The field names, in declaration order."""
         return [f.name for f in fields(self)]
 
     def __iter__(self):
@@ -27,6 +28,15 @@ class Record:
         return len(self.keys())
 
     def get(self, key: str, default=None):
+        """The field ``key``, or ``default`` when the row has no such field.
+
+        Parameters
+        ----------
+        key : str
+            A field name.
+        default : object, optional
+            Returned when ``key`` is not a field. Default None.
+        """
         return getattr(self, key) if key in self.keys() else default
 
     def to_dict(self) -> dict:

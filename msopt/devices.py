@@ -21,9 +21,12 @@ class Sensor:
     Parameters
     ----------
     name : str
+        The output's label in the state-space model.
     psi : array_like, shape (n_s,)
-        Modal deflections (or rotations) at the sensor.
-    kind : {"displacement", "velocity", "acceleration"}
+        Modal deflections (or rotations) at the sensor, one per structural mode.
+    kind : {"displacement", "velocity", "acceleration"}, optional
+        What the sensor measures: ``psi . xi``, its first or its second time
+        derivative. Default ``"displacement"``.
     """
 
     name: str
@@ -45,6 +48,14 @@ class Actuator:
     """Third-order actuator ``delta / delta_cmd = a0 / (s^3 + a2 s^2 + a1 s + a0)``.
 
     Its states are ``delta, delta', delta''``, the inputs the ASE model needs (Eq. 12).
+
+    Parameters
+    ----------
+    a0, a1, a2 : float
+        Coefficients of the denominator, in units of the model's time (``a0`` in
+        ``1/time^3``, ``a1`` in ``1/time^2``, ``a2`` in ``1/time``); the poles must lie
+        in the left half plane. :meth:`from_poles` builds them from a real pole and a
+        complex pair.
     """
 
     a0: float
@@ -59,11 +70,39 @@ class Actuator:
 
     @classmethod
     def from_poles(cls, real_pole: float, omega: float, zeta: float) -> Actuator:
-        """``(s + p)(s^2 + 2 zeta omega s + omega^2)`` normalised to unit gain."""
+        """The actuator with denominator ``(s + p)(s^2 + 2 zeta omega s + omega^2)``,
+        normalised to unit static gain.
+
+        Parameters
+        ----------
+        real_pole : float
+            ``p``: the real pole is at ``s = -p`` (rad per unit time), positive.
+        omega : float
+            Natural frequency of the complex pair (rad per unit time), positive.
+        zeta : float
+            Damping ratio of the complex pair, positive.
+
+        Returns
+        -------
+        Actuator
+        """
         p, w, z = float(real_pole), float(omega), float(zeta)
         return cls(a0=p * w**2, a1=w**2 + 2 * z * w * p, a2=p + 2 * z * w)
 
     def state_space(self, surface: str):
+        """The actuator as a ``control.StateSpace`` with named signals.
+
+        Parameters
+        ----------
+        surface : str
+            The control surface it drives: the input is ``delta_cmd[surface]``, the
+            outputs (its three states) ``delta[surface]``, ``delta_dot[surface]`` and
+            ``delta_ddot[surface]``.
+
+        Returns
+        -------
+        control.StateSpace
+        """
         import control
 
         A = np.array([[0, 1, 0], [0, 0, 1], [-self.a0, -self.a1, -self.a2]], dtype=float)

@@ -13,7 +13,16 @@ __all__ = ["FlightCondition", "SpeedSweep"]
 
 @dataclass(frozen=True)
 class FlightCondition:
-    """Air density and true airspeed (units of the data); ``q = rho V^2 / 2``."""
+    """Air density and true airspeed (units of the data); ``q = rho V^2 / 2``.
+
+    Parameters
+    ----------
+    rho : float
+        Air density, positive.
+    V : float
+        True airspeed, positive; with the reference length ``b`` it turns reduced
+        frequency into frequency (``omega = k V / b``).
+    """
 
     rho: float
     V: float
@@ -36,7 +45,19 @@ class FlightCondition:
 
     @classmethod
     def from_q(cls, q: float, V: float) -> FlightCondition:
-        """The condition with dynamic pressure ``q`` at speed ``V``."""
+        """The condition with dynamic pressure ``q`` at speed ``V``.
+
+        Parameters
+        ----------
+        q : float
+            Dynamic pressure, positive.
+        V : float
+            True airspeed, positive; the density is ``2 q / V^2``.
+
+        Returns
+        -------
+        FlightCondition
+        """
         if not q > 0:
             raise ValueError(f"q must be positive, got {q!r}")
         return cls(rho=2.0 * q / float(V) ** 2, V=V)

@@ -76,9 +76,9 @@ def motion_of(label: str) -> str:
 
 @dataclass(frozen=True, eq=False)
 class LowFrequency:
-    """The table's limits at k -> 0, every term.
+    """The table's limits at k -> 0, every term (built by :func:`low_frequency`).
 
-    Attributes
+    Parameters
     ----------
     Q0 : ndarray, shape (n_rows, n_cols)
         ``Re Q(0)``: the tabulated k = 0 value, or (no k = 0 in the table) the value
@@ -149,9 +149,10 @@ def low_frequency(data: AeroData) -> LowFrequency:
 
 @dataclass(frozen=True, eq=False)
 class RigidKinematics:
-    """Limits of the rigid-body columns at k -> 0 that obey rigid-body kinematics.
+    """Limits of the rigid-body columns at k -> 0 that obey rigid-body kinematics
+    (built by :func:`rigid_kinematics`).
 
-    Attributes
+    Parameters
     ----------
     modes : tuple of int
         The rigid-body columns (structural mode indices).
@@ -179,7 +180,23 @@ class RigidKinematics:
 
     def residual(self, Q0: np.ndarray, slope: np.ndarray, b: float) -> float:
         """Relative violation ``||Q0 - b slope C|| / ||Q0||`` of other limits (e.g. a
-        fit's ``A0`` and slope on the rigid-body columns)."""
+        fit's ``A0`` and slope on the rigid-body columns), with this object's ``C``.
+
+        Parameters
+        ----------
+        Q0 : ndarray, shape (n_rows, n_r)
+            ``Re Q(0)`` on the rigid-body columns :attr:`modes`.
+        slope : ndarray, shape (n_rows, n_r)
+            ``Q'(0)`` on the same columns.
+        b : float
+            Reference length (the table's ``b``).
+
+        Returns
+        -------
+        float
+            The largest entry of ``|Q0 - b slope C|``, relative to the largest entry
+            of this object's ``Q0`` or ``b slope``, whichever is larger (max norms).
+        """
         ref = max(float(np.abs(self.Q0).max()), float(np.abs(b * self.slope).max()), 1e-300)
         return float(np.abs(Q0 - b * slope @ self.C).max()) / ref
 
@@ -204,9 +221,9 @@ def rigid_kinematics(data: AeroData, low: LowFrequency | None = None, *,
         the relation.
     low : LowFrequency, optional
         The table's limits at k -> 0; default :func:`low_frequency` of ``data``.
-    rank_tol : float
+    rank_tol : float, optional
         Singular values of the least-squares ``C`` (dimensionless) above this count
-        towards its rank.
+        towards its rank. Default 1e-4.
 
     Returns
     -------

@@ -85,7 +85,7 @@ def spacing_rule(data: AeroData, m: int, rule: str) -> np.ndarray:
 class RootStudyRow(Record):
     """One fit of a root study (reads as a mapping too).
 
-    Attributes
+    Parameters
     ----------
     m : int
         Number of roots.
@@ -95,22 +95,27 @@ class RootStudyRow(Record):
     roots : tuple of float
         Nearest zero first.
     eps_total : float
-        Eq. 30.
+        The fit's total error eps_t (Eq. 30).
     success : bool
+        The fit result's ``success``.
     solver_status : str
         Ipopt's return status.
-    root_activity : tuple of str
+    root_activity : tuple of str, optional
         Free roots: the bound or gap constraints each root sits on (or ``"free"``).
-    sensitivity : tuple of float
-        ``d eps_t / d log(-r_p)`` per root at the result.
-    starts_eps : tuple of float
-        ``multistart``: eps_t of every start (the spread of the local optima).
-    time_s : float
-        Wall time of the fit.
-    flutter_speed_pct, flutter_frequency_pct : float or None
+        Default empty (fixed roots).
+    sensitivity : tuple of float, optional
+        ``d eps_t / d log(-r_p)`` per root at the result. Default empty.
+    starts_eps : tuple of float, optional
+        ``multistart``: eps_t of every start (the spread of the local optima). Default
+        empty.
+    time_s : float, optional
+        Wall time of the fit, in seconds. Default 0.
+    flutter_speed_pct, flutter_frequency_pct : float or None, optional
         With a flutter check: state-space flutter errors against p-k (percent).
-    flutter_note : str
+        Default None.
+    flutter_note : str, optional
         With a flutter check: why there is no error, or the model's instability.
+        Default empty.
     """
 
     m: int
@@ -136,18 +141,23 @@ class RootStudyRow(Record):
 
 @dataclass
 class RootStudy:
-    """The rows of a root study (per m and rule) and what they were computed with.
+    """The rows of a root study (per m and rule) and what they were computed with
+    (built by :func:`root_study`).
 
-    Attributes
+    Parameters
     ----------
     rows : list of RootStudyRow
         Sorted by m, then rule (the spacing rules, ``optimized``, ``multistart``).
     starts : int
         Seeded starts of the ``multistart`` rows.
     seed : int
-    wall_time_s : float
-    baseline : FlutterCrossing or None
-        The p-k flutter point on the table (with a flutter check).
+        Seed of the free-root starts.
+    wall_time_s : float, optional
+        Wall time of the whole study, in seconds. Default 0.
+    baseline : FlutterCrossing or None, optional
+        The p-k flutter point on the table (with a flutter check). Default None.
+    rules : tuple of str, optional
+        The spacing rules studied (of :data:`RULES`). Default empty.
     """
 
     rows: list
@@ -158,7 +168,18 @@ class RootStudy:
     rules: tuple = field(default_factory=tuple)
 
     def table(self, rule: str) -> list:
-        """The rows of one rule, by m."""
+        """The rows of one rule, by m.
+
+        Parameters
+        ----------
+        rule : str
+            A spacing rule of :data:`RULES`, ``"optimized"`` or ``"multistart"``.
+
+        Returns
+        -------
+        list of RootStudyRow
+            Empty when the study has no such rows.
+        """
         return [r for r in self.rows if r.rule == rule]
 
     def to_dict(self) -> dict:
@@ -236,16 +257,20 @@ def root_study(
     data : AeroData or Problem
         The table; a :class:`~msopt.aero.Problem` also gives its recommended
         constraints when ``constraints`` is None.
-    lags : sequence of int
+    lags : sequence of int, optional
         Numbers of roots m (default 2..12).
-    rules : sequence of str
+    rules : sequence of str, optional
         Spacing rules (any of :data:`RULES`, default all).
-    starts : int
-        Seeded starts of the ``multistart`` rows (1: no such rows).
-    seed : int
-        Their seed (deterministic).
-    constraints, weighting
-        As for the fits.
+    starts : int, optional
+        Seeded starts of the ``multistart`` rows (1: no such rows). Default 8.
+    seed : int, optional
+        Their seed (deterministic). Default 0.
+    constraints : Constraints or ConstraintTable, optional
+        The same for every fit (as for :func:`msopt.spec.run_fit`). Default: the
+        problem's recommended ones, else ``Constraints()``.
+    weighting : str, ndarray or PhysicalWeighting, optional
+        The same for every fit (as for :func:`msopt.fit.fit_als`). Default
+        ``"normalized"``.
     fit : FitSpec or mapping, optional
         Solver settings of every fit (as for :func:`msopt.compare.compare`; the fields
         the study sets, :data:`msopt.spec.SWEPT`, are not taken).
