@@ -39,8 +39,8 @@ def important_terms(fit, n: int = 4) -> list[tuple[int, int]]:
     fit : FitResult
         The fit; its table ``data.Q`` and ``weights``, both (n_k, n_rows, n_cols), give
         the magnitudes (maximum over k).
-    n : int
-        Number of terms wanted.
+    n : int, optional
+        Number of terms wanted. Default 4.
 
     Returns
     -------
@@ -101,8 +101,10 @@ def fit_curves(fit, terms=None, *, axes=None):
     Parameters
     ----------
     fit : FitResult
+        The fit; its table ``data`` gives the points, its approximation the curve
+        (400 reduced frequencies from 0 to the highest tabulated one).
     terms : sequence of (int, int), optional
-        Terms to draw (default :func:`important_terms`).
+        ``(row, column)`` of the terms to draw (default :func:`important_terms`).
     axes : sequence of matplotlib Axes, optional
         One per term (default a new figure, two columns).
 
@@ -141,6 +143,8 @@ def column_errors(fit, *, ax=None):
     Parameters
     ----------
     fit : FitResult
+        The fit; its ``column_errors`` are drawn, labelled by the table's column
+        labels.
     ax : matplotlib Axes, optional
         Default a new figure.
 
@@ -167,7 +171,11 @@ def vg_vf(pk, statespace=None, *, axes=None):
     Parameters
     ----------
     pk : FlutterResult
+        From :func:`msopt.flutter.pk_flutter`: its damping and frequency per branch
+        over the speed sweep, and its flutter points.
     statespace : FlutterResult, optional
+        From :func:`msopt.flutter.statespace_flutter`: only its flutter points are
+        drawn.
     axes : two matplotlib Axes, optional
         Damping and frequency (default a new figure).
 
@@ -211,8 +219,10 @@ def root_locus(ss, *, ax=None):
     Parameters
     ----------
     ss : FlutterResult
-        From :func:`msopt.flutter.statespace_flutter`.
+        From :func:`msopt.flutter.statespace_flutter`: its eigenvalues (``roots``) over
+        the sweep; only the oscillatory branches are drawn.
     ax : matplotlib Axes, optional
+        Default a new figure.
 
     Returns
     -------
@@ -246,6 +256,8 @@ def compare_chart(comparison, *, axes=None):
     Parameters
     ----------
     comparison : ComparisonResult
+        From :func:`msopt.compare.compare`; with flutter errors in its rows, the second
+        panel is drawn.
     axes : matplotlib Axes, optional
         One, or two with a flutter check (default a new figure).
 
@@ -293,6 +305,7 @@ def root_study_chart(study, *, axes=None):
     Parameters
     ----------
     study : RootStudy
+        From :func:`msopt.roots.root_study`.
     axes : matplotlib Axes, optional
         Two (default a new figure).
 
@@ -343,8 +356,8 @@ def save(fig, path: str | os.PathLike, *, dpi: int = 110) -> Path:
     path : str or path-like
         The file to write; matplotlib takes the format from its suffix (``.png``),
         PNG when it has none.
-    dpi : int
-        Resolution, dots per inch.
+    dpi : int, optional
+        Resolution, dots per inch. Default 110.
 
     Returns
     -------

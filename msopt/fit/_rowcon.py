@@ -52,9 +52,11 @@ class RowConstraints:
     Parameters
     ----------
     rows : sequence of LinearRows
-    active : ndarray of int, optional
-        Per constraint: 0 not in force (an inequality off its bounds), -1 held at its
-        lower bound, +1 at its upper bound; equalities are always in force.
+        The constraint sets; their scalar constraints are numbered in this order.
+    active : array_like of int, shape (n,), optional
+        Per scalar constraint: 0 not in force (an inequality off its bounds), -1 held
+        at its lower bound, +1 at its upper bound; equalities are always in force.
+        Default: no inequality in force.
     """
 
     def __init__(self, rows, active=None):
@@ -86,22 +88,71 @@ class RowConstraints:
         return np.where(self.active > 0, self.upper, self.lower)
 
     def with_active(self, active) -> RowConstraints:
-        """The same constraints with another active set."""
+        """The same constraints with another active set.
+
+        Parameters
+        ----------
+        active : array_like of int, shape (n,)
+            As for the constructor: per constraint 0, -1 or +1.
+
+        Returns
+        -------
+        RowConstraints
+            A new object (its root-independent parts are computed again).
+        """
         return RowConstraints(self.rows, active)
 
     def values(self, A0, A1, A2, D, E, R) -> np.ndarray:
-        """All constrained values at the given matrices."""
+        """All constrained values at the given matrices, shape (n,), in the order of the
+        scalar constraints (:meth:`LinearRows.values <msopt.fit.linear.LinearRows.values>`
+        of each set).
+
+        Parameters
+        ----------
+        A0, A1, A2 : array_like, shape (n_rows, n_cols)
+            The coefficient matrices of Eq. 18.
+        D : array_like, shape (n_rows, m)
+            The lag matrix D.
+        E : array_like, shape (m, n_cols)
+            The lag matrix E.
+        R : array_like, shape (m,), or LagBasis
+            The roots of a diagonal R, or the lag functions of chained roots.
+        """
         return (np.concatenate([r.values(A0, A1, A2, D, E, R) for r in self.rows])
                 if self.rows else np.zeros(0))
 
     def violation(self, values) -> np.ndarray:
-        """Amount outside the bounds, per constraint."""
+        """Amount outside the bounds, per constraint (zero inside them).
+
+        Parameters
+        ----------
+        values : ndarray, shape (n,)
+            Constrained values, as from :meth:`values`.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            ``max(lower - values, values - upper, 0)``.
+        """
         return np.maximum(np.maximum(self.lower - values, values - self.upper), 0.0)
 
     def system(self, ts) -> RowSystem:
         """Every row's matrices at the roots of a term system ``ts`` (with their root
         derivatives when ``ts`` has them): the constrained rows in groups, the others
-        in one group without constraints."""
+        in one group without constraints.
+
+        Parameters
+        ----------
+        ts : TermSystem
+            The reduced per-term system (:mod:`msopt.fit._terms`) of the table,
+            constraints and weights these constraints are used with; the first call
+            keeps the parts that do not depend on the roots, so every later ``ts``
+            must come from the same table, constraints and weights.
+
+        Returns
+        -------
+        RowSystem
+        """
         if self._groups is None:
             self._groups = self._prepare(ts)
         return RowSystem.build(self, self._groups, ts)
@@ -251,23 +302,72 @@ class _GroupSystem:
 
 
 class RowSystem:
-    """Every row at one set of roots, in groups (:class:`_GroupSystem`)."""
+    """Every row at one set of roots, in groups (:class:`_GroupSystem`).
+
+    Parameters
+    ----------
+    groups : list of _GroupSystem
+        The groups of rows, every row in exactly one; :meth:`build` and
+        :meth:`unconstrained` make them.
+    """
 
     def __init__(self, groups):
         self.groups = groups
 
     @classmethod
     def build(cls, rc, groups, ts) -> RowSystem:
+        """The groups of rows at the roots of ``ts``.
+
+        Parameters
+        ----------
+        rc : RowConstraints
+            The extra constraints.
+        groups : list of _Group
+            Their root-independent parts, per group of rows (as
+            :meth:`RowConstraints.system` prepares them).
+        ts : TermSystem
+            The reduced per-term system at the roots.
+
+        Returns
+        -------
+        RowSystem
+        """
         return cls([_GroupSystem.build(rc, g, ts) for g in groups])
 
     @classmethod
     def unconstrained(cls, ts) -> RowSystem:
-        """All rows in one group, without extra constraints."""
+        """All rows in one group, without extra constraints.
+
+        Parameters
+        ----------
+        ts : TermSystem
+            The reduced per-term system at the roots.
+
+        Returns
+        -------
+        RowSystem
+        """
         n_r, n_c = ts.alpha.shape[:2]
         return cls([_GroupSystem.build(None, _Group.free(np.arange(n_r), n_c), ts)])
 
     def deltas(self, basis, D, E) -> dict:
-        """Per constrained row i its ``delta`` (n_cols, 3), see :meth:`_GroupSystem.deltas`."""
+        """Per constrained row i its ``delta`` (n_cols, 3), see :meth:`_GroupSystem.deltas`.
+
+        Parameters
+        ----------
+        basis : LagBasis
+            The lag functions of the roots the system was built at.
+        D : ndarray, shape (n_rows, m)
+            The lag matrix D.
+        E : ndarray, shape (m, n_cols)
+            The lag matrix E.
+
+        Returns
+        -------
+        dict of int to ndarray
+            Row index -> the moves of its free coefficients ``(A0, A1, A2)`` per column;
+            rows without extra constraints are absent.
+        """
         out = {}
         for gs in self.groups:
             if gs.fixed.cons.shape[1]:
@@ -345,7 +445,28 @@ def solve_rows(Psi, b, E, gs: _GroupSystem, basis) -> RowSolution | None:
     stacked over j plus the soft rows (:func:`_row_matrix` of ``Ws``), subject to
     ``Ch x = th`` (:func:`_row_matrix` of ``Wh``); KKT ``M^T M x + Ch^T lam = M^T b``.
     None when the hard constraints cannot be met (more than m, or dependent) or leave a
-    row's D undetermined."""
+    row's D undetermined.
+
+    Parameters
+    ----------
+    Psi : ndarray, shape (g, n_cols, L, n_f)
+        The reduced lag basis of the group's g rows (``TermSystem.Psi`` at those rows),
+        ``L = 2 n_k``.
+    b : ndarray, shape (g, n_cols, L)
+        Their reduced data (``TermSystem.b``).
+    E : ndarray, shape (m, n_cols)
+        The lag matrix E, fixed.
+    gs : _GroupSystem
+        The group's constraint rows at the same roots (an entry of
+        ``RowSystem.groups``).
+    basis : LagBasis
+        The lag functions of those roots.
+
+    Returns
+    -------
+    RowSolution or None
+        The rows of D and the factors the Jacobian needs.
+    """
     g, n_c, L, _ = Psi.shape
     m = basis.m
     Y = Psi * E[basis.qf].T[None, :, None, :]
@@ -439,6 +560,29 @@ def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, basis):
     solution solves the differentiated KKT system
     ``[[G, C^T], [C, 0]] [dx; dlam] = [S - P - Y; -Uh]``; then ``J = -U - M dx``,
     ``J^T J = U^T U + P^T dx + dx^T P + dx^T G dx`` and ``J^T r = -U^T r + Uh^T lam``.
+
+    Parameters
+    ----------
+    Psi : ndarray, shape (g, n_cols, L, n_f)
+        The reduced lag basis of the group's g rows, as for :func:`solve_rows`.
+    T : ndarray, shape (g, n_cols, L, n_dep), or None
+        Its derivatives by the roots' ``u`` (``TermSystem.dPsi`` at the rows); None for
+        fixed roots (E only).
+    E : ndarray, shape (m, n_cols)
+        The lag matrix E.
+    sol : RowSolution
+        :func:`solve_rows` of the same rows at this E.
+    gs : _GroupSystem
+        The group's constraint rows (with their root derivatives when ``T`` is given).
+    basis : LagBasis
+        The lag functions of the roots.
+
+    Returns
+    -------
+    JtJ : ndarray, shape (n, n)
+        Symmetric; ``n = m n_cols`` (plus m with ``T``).
+    grad : ndarray, shape (n,)
+        ``J^T r``.
     """
     g, n_c, L, n_f = Psi.shape
     m = basis.m

@@ -45,6 +45,18 @@ def lag_basis(k: np.ndarray, roots: np.ndarray) -> np.ndarray:
     """Real and imaginary parts of ``ik / (ik - r)`` stacked: shape (2 n_k, m).
 
     ``Re = k^2 / (k^2 + r^2)``, ``Im = -k r / (k^2 + r^2)`` (Eq. 19-20).
+
+    Parameters
+    ----------
+    k : array_like, shape (n_k,)
+        Reduced frequencies.
+    roots : array_like, shape (m,)
+        Negative roots (the diagonal of R).
+
+    Returns
+    -------
+    ndarray, shape (2 n_k, m)
+        The real parts at every k, then the imaginary parts.
     """
     k = np.asarray(k, dtype=float)[:, None]
     r = np.asarray(roots, dtype=float)[None, :]
@@ -56,6 +68,18 @@ def lag_basis_derivative(k: np.ndarray, roots: np.ndarray) -> np.ndarray:
     """Derivative of :func:`lag_basis` with respect to each root: shape (2 n_k, m).
 
     ``d Re / dr = -2 k^2 r / (k^2 + r^2)^2``, ``d Im / dr = -k (k^2 - r^2) / (k^2 + r^2)^2``.
+
+    Parameters
+    ----------
+    k : array_like, shape (n_k,)
+        Reduced frequencies.
+    roots : array_like, shape (m,)
+        Negative roots (the diagonal of R).
+
+    Returns
+    -------
+    ndarray, shape (2 n_k, m)
+        Column p: the derivative of column p of :func:`lag_basis` by ``r_p``.
     """
     k = np.asarray(k, dtype=float)[:, None]
     r = np.asarray(roots, dtype=float)[None, :]
@@ -81,28 +105,43 @@ def _clean(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class TermSystem:
-    """Reduced per-term least-squares data (see the module docstring).
+    """Reduced per-term least-squares data (see the module docstring), built by
+    :func:`build_term_system` or :meth:`TermReducer.system`.
 
-    Attributes
+    The lag coefficients ``v`` of the methods have shape (n_rows, n_cols, m), one per
+    term and lag function (``D_ip E_qj`` for the minimum-state form,
+    :meth:`~msopt.fit.lags.LagBasis.lag_coefficients`); m is the number of lag
+    functions (of roots, for a diagonal R).
+
+    Parameters
     ----------
     b : ndarray, shape (n_rows, n_cols, 2 n_k)
+        Per term the weighted data, real rows then imaginary rows, less the part the
+        constraints fix and projected off the free coefficients: the residual is
+        ``b - Psi v``.
     Psi : ndarray, shape (n_rows, n_cols, 2 n_k, m)
+        Per term the weighted lag basis (Eq. 19-20) after the same reduction (the
+        rows of Eq. 27 under the paper's three constraints).
     alpha : ndarray, shape (n_rows, n_cols, 3)
+        The part of ``(A0, A1, A2)`` that does not depend on v: ``a = alpha + Gamma v``.
     Gamma : ndarray, shape (n_rows, n_cols, 3, m)
-    roots : ndarray, shape (m,)
-    N : ndarray, shape (n_rows, n_cols, 3, 3)
+        The part of ``(A0, A1, A2)`` linear in v.
+    roots : ndarray, shape (n_roots,)
+        The roots (the diagonal of R); ``n_roots = m`` for a diagonal R.
+    N : ndarray, shape (n_rows, n_cols, 3, 3), optional
         Per term a basis of the coefficients the table constraints leave free (columns
         beyond their number are zero): ``a = alpha + Gamma v + N delta`` for any
         ``delta`` meets the term's constraints.
-    Gz : ndarray, shape (n_rows, n_cols, 3, 3)
+    Gz : ndarray, shape (n_rows, n_cols, 3, 3), optional
         ``(W Z N)^T (W Z N)``: moving the free coefficients by ``delta`` from their
         least-squares values adds ``delta^T Gz delta`` to the squared error (the
         residual ``b - Psi v`` is orthogonal to ``W Z N``).
-    dPsi, dGamma : ndarray, or None
+    dPsi, dGamma : ndarray or None, optional
         The derivatives of Psi's and Gamma's columns by the roots they depend on, by
-        ``u = log(-r)``: column d is that of function ``basis.dep_f[d]`` by root
-        ``basis.dep_l[d]`` (for a diagonal R, column p by its own root p), when built
-        with ``derivative=True``.
+        ``u = log(-r)``, shapes (n_rows, n_cols, 2 n_k, n_dep) and
+        (n_rows, n_cols, 3, n_dep): column d is that of function ``basis.dep_f[d]`` by
+        root ``basis.dep_l[d]`` (for a diagonal R, column p by its own root p), when
+        built with ``derivative=True``; default None.
     basis : LagBasis, optional
         The lag functions (columns of Psi and Gamma); None for a diagonal R of
         ``roots``.
@@ -120,15 +159,33 @@ class TermSystem:
     basis: LagBasis | None = None
 
     def residual(self, v: np.ndarray) -> np.ndarray:
-        """Weighted residuals ``b - Psi v`` for lag coefficients v (n_rows, n_cols, m)."""
+        """Weighted residuals ``b - Psi v``, shape (n_rows, n_cols, 2 n_k).
+
+        Parameters
+        ----------
+        v : ndarray, shape (n_rows, n_cols, m)
+            Lag coefficients.
+        """
         return self.b - np.einsum("ijlm,ijm->ijl", self.Psi, v)
 
     def eps_total(self, v: np.ndarray) -> float:
-        """Total error of Eq. 30 for lag coefficients v."""
+        """Total error eps_t of Eq. 30, ``sqrt(sum ||b - Psi v||^2)`` over every term.
+
+        Parameters
+        ----------
+        v : ndarray, shape (n_rows, n_cols, m)
+            Lag coefficients.
+        """
         return float(np.sqrt(np.sum(self.residual(v) ** 2)))
 
     def coefficients(self, v: np.ndarray) -> np.ndarray:
-        """``(A0, A1, A2)`` per term, shape (n_rows, n_cols, 3), for lag coefficients v."""
+        """``(A0, A1, A2)`` per term, ``alpha + Gamma v``: shape (n_rows, n_cols, 3).
+
+        Parameters
+        ----------
+        v : ndarray, shape (n_rows, n_cols, m)
+            Lag coefficients.
+        """
         return self.alpha + np.einsum("ijam,ijm->ija", self.Gamma, v)
 
 
@@ -140,7 +197,25 @@ def build_term_system(
     R diagonal; or a :class:`~msopt.fit.lags.LagBasis`, one column per lag function);
     with ``derivative`` also ``dPsi`` and ``dGamma``, the derivatives of their columns
     by the roots' ``u = log(-r)`` (the reduction is linear in the lag basis and the
-    constraint rows). :class:`TermReducer` does the same for many roots of one table."""
+    constraint rows). :class:`TermReducer` does the same for many roots of one table.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        Its resolved constraints (Eq. 21-23 and the others of the table).
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights.
+    roots : array_like, shape (m,), or LagBasis
+        Negative roots (R diagonal), or the lag functions of chained roots.
+    derivative : bool, optional
+        Also the root derivatives ``dPsi`` and ``dGamma``. Default False.
+
+    Returns
+    -------
+    TermSystem
+    """
     return TermReducer(data, table, W).system(roots, derivative=derivative)
 
 
@@ -149,7 +224,18 @@ class TermReducer:
     weights: the parts that do not depend on the roots (per constraint structure: the
     constraint matrix, its pseudo-inverse and null space, the weighted free coefficient
     basis and its pseudo-inverse, the reduced data b and the constant part of the
-    coefficients) are computed once, :meth:`system` adds the lag basis."""
+    coefficients) are computed once, :meth:`system` adds the lag basis.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        Its resolved constraints; terms with the same constraint structure
+        (:meth:`~msopt.constraints.ConstraintTable.signature`) are reduced together.
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights.
+    """
 
     def __init__(self, data: AeroData, table: ConstraintTable, W: np.ndarray):
         self.data = data
@@ -219,7 +305,19 @@ class TermReducer:
             self.groups.append((sel, len(rows), lag_rows, Hp, N, ws, Z2, Z2p))
 
     def system(self, roots, *, derivative: bool = False) -> TermSystem:
-        """The :class:`TermSystem` at these roots (an array, or a LagBasis)."""
+        """The :class:`TermSystem` at these roots.
+
+        Parameters
+        ----------
+        roots : array_like, shape (m,), or LagBasis
+            Negative roots (R diagonal), or the lag functions of chained roots.
+        derivative : bool, optional
+            Also the root derivatives ``dPsi`` and ``dGamma``. Default False.
+
+        Returns
+        -------
+        TermSystem
+        """
         basis = roots if isinstance(roots, LagBasis) else \
             LagBasis(np.asarray(roots, dtype=float))
         n_r, n_c, L = self.shape

@@ -108,7 +108,13 @@ class LagBasis:
         return np.diag(self.roots) + np.diag(self.c, 1)
 
     def values(self, s) -> np.ndarray:
-        """``B_f(s)`` at complex ``s`` (n,), shape (n, n_f)."""
+        """``B_f(s)`` of every lag function f, shape (n, n_f).
+
+        Parameters
+        ----------
+        s : array_like of complex, shape (n,)
+            Points of the (dimensionless) Laplace variable, e.g. ``1j * k``.
+        """
         s = np.asarray(s, dtype=complex).ravel()[:, None]
         lin = 1.0 / (s - self.roots[None, :])  # (n, m)
         out = np.empty((s.shape[0], self.n_f), dtype=complex)
@@ -118,7 +124,13 @@ class LagBasis:
 
     def rows(self, k) -> np.ndarray:
         """Real then imaginary parts of ``B_f(ik)``: shape (2 n_k, n_f) (Eq. 19-20 for a
-        diagonal R: ``k^2 / (k^2 + r^2)`` and ``-k r / (k^2 + r^2)``)."""
+        diagonal R: ``k^2 / (k^2 + r^2)`` and ``-k r / (k^2 + r^2)``).
+
+        Parameters
+        ----------
+        k : array_like, shape (n_k,)
+            Reduced frequencies.
+        """
         k = np.asarray(k, dtype=float)
         if self.diagonal:  # the closed forms, bit for bit those of the diagonal basis
             kk, r = k[:, None], self.roots[None, :]
@@ -129,7 +141,13 @@ class LagBasis:
 
     def rows_du(self, k) -> np.ndarray:
         """Derivatives of :meth:`rows` by ``u_l = log(-r_l)``, one column per
-        dependency ``(dep_f, dep_l)``: shape (2 n_k, n_dep)."""
+        dependency ``(dep_f, dep_l)``: shape (2 n_k, n_dep).
+
+        Parameters
+        ----------
+        k : array_like, shape (n_k,)
+            Reduced frequencies.
+        """
         k = np.asarray(k, dtype=float)
         if self.diagonal:
             kk, r = k[:, None], self.roots[None, :]
@@ -154,12 +172,30 @@ class LagBasis:
 
     def lag_coefficients(self, D, E) -> np.ndarray:
         """``v_ij,f = D_{i p_f} E_{q_f j}``, shape (n_rows, n_cols, n_f): the coefficient
-        of function f in term (i, j)."""
+        of function f in term (i, j).
+
+        Parameters
+        ----------
+        D : array_like, shape (n_rows, m)
+            The lag matrix D (columns in the order of the roots).
+        E : array_like, shape (m, n_cols)
+            The lag matrix E (rows in the order of the roots).
+        """
         D, E = np.asarray(D), np.asarray(E)
         return D[:, None, self.pf] * E[self.qf].T[None, :, :]
 
     def evaluate(self, D, E, s) -> np.ndarray:
-        """``D B(s) E`` at complex ``s`` (n,), shape (n, n_rows, n_cols)."""
+        """The lag part ``D B(s) E`` of Eq. 4, shape (n, n_rows, n_cols).
+
+        Parameters
+        ----------
+        D : array_like, shape (n_rows, m)
+            The lag matrix D.
+        E : array_like, shape (m, n_cols)
+            The lag matrix E.
+        s : array_like of complex, shape (n,)
+            Points of the (dimensionless) Laplace variable, e.g. ``1j * k``.
+        """
         B = self.values(s)  # (n, n_f)
         D, E = np.asarray(D), np.asarray(E)
         return np.einsum("nf,if,fj->nij", B, D[:, self.pf], E[self.qf], optimize=True)
@@ -167,7 +203,21 @@ class LagBasis:
     def with_chain(self, lv: int) -> tuple[LagBasis, np.ndarray]:
         """The basis with roots lv and lv + 1 chained as well, and T (m, m) with
         ``R_new = T R T^-1``: the same approximation has ``E_new = T E`` and
-        ``D_new = D T^-1``. The two chains joined must have no root in common."""
+        ``D_new = D T^-1``. The two chains joined must have no root in common.
+
+        Parameters
+        ----------
+        lv : int
+            The root, ``0 <= lv < m - 1``, to chain with root ``lv + 1`` (not chained to
+            it yet; their chains are joined).
+
+        Returns
+        -------
+        basis : LagBasis
+            The new basis.
+        T : ndarray, shape (m, m)
+            The similarity transform from this basis's R to the new one.
+        """
         from scipy.linalg import solve_sylvester
 
         ch = self.chained.copy()

@@ -114,7 +114,18 @@ class LinearRows:
         return self.lower == self.upper
 
     def check(self, n_rows: int, n_cols: int) -> None:
-        """Refuse rows or columns outside an ``n_rows x n_cols`` table."""
+        """Refuse rows or columns outside an ``n_rows x n_cols`` table.
+
+        Parameters
+        ----------
+        n_rows, n_cols : int
+            The shape of the table's Q (per reduced frequency).
+
+        Raises
+        ------
+        ValueError
+            A row or column index outside the table, named with the constraint set.
+        """
         if self.n_con and (self.row.min() < 0 or self.row.max() >= n_rows):
             raise ValueError(f"LinearRows {self.name!r}: row outside 0..{n_rows - 1}")
         if self.col.size and (self.col.min() < 0 or self.col.max() >= n_cols):
@@ -130,7 +141,23 @@ class LinearRows:
     def coefficient_matrix(self, ent: np.ndarray, n_rows: int) -> tuple:
         """``(con, lin, w)``: for the entries ``ent``, the constraint, the column-major
         linear index ``i + n_rows j`` of their term and their weight, with repeated
-        (constraint, term) pairs summed."""
+        (constraint, term) pairs summed.
+
+        Parameters
+        ----------
+        ent : ndarray of int
+            Positions of entries (for instance those of one ``(kind, k)`` of
+            :meth:`groups`).
+        n_rows : int
+            Number of rows of Q~ (the stride of the column-major index).
+
+        Returns
+        -------
+        con, lin : ndarray of int
+            Per distinct (constraint, term) pair: the constraint and the term's index.
+        w : ndarray
+            The summed weights of that pair's entries.
+        """
         c = self.con[ent]
         lin = self.row[c] + n_rows * self.col[ent]
         key = c * (n_rows * (int(self.col.max()) + 1 if self.col.size else 1)) + lin
@@ -141,8 +168,20 @@ class LinearRows:
         return c[first], lin[first], w
 
     def values(self, A0, A1, A2, D, E, R) -> np.ndarray:
-        """The constrained values at the approximation's matrices (R: the roots of a
-        diagonal R, or a :class:`~msopt.fit.lags.LagBasis`), shape (n_con,)."""
+        """The constrained values ``sum_e w_e value_e`` at the approximation's matrices,
+        shape (n_con,).
+
+        Parameters
+        ----------
+        A0, A1, A2 : array_like, shape (n_rows, n_cols)
+            The coefficient matrices of Eq. 18.
+        D : array_like, shape (n_rows, m)
+            The lag matrix D.
+        E : array_like, shape (m, n_cols)
+            The lag matrix E.
+        R : array_like, shape (m,), or LagBasis
+            The roots of a diagonal R, or the lag functions of chained roots.
+        """
         basis = R if isinstance(R, LagBasis) else LagBasis(np.asarray(R, dtype=float))
         D, E = np.asarray(D, dtype=float), np.asarray(E, dtype=float)
         A = np.stack([np.asarray(A0), np.asarray(A1), np.asarray(A2)], axis=-1)
@@ -174,15 +213,18 @@ def basis_rows(kind, k, roots, derivative: bool = False):
         Reduced frequencies (used by ``re`` and ``im``).
     roots : array_like, shape (m,), or LagBasis
         The roots (R diagonal) or the lag functions.
-    derivative : bool
-        Also return the derivatives.
+    derivative : bool, optional
+        Also return the derivatives. Default False.
 
     Returns
     -------
     z : ndarray, shape (n, 3)
+        The coefficient rows.
     phi : ndarray, shape (n, n_f)
+        The lag-basis rows.
     dphi : ndarray, shape (n, n_dep)
-        Only with ``derivative``.
+        Only with ``derivative``: the lag-basis rows' derivatives, column d by root
+        ``dep_l[d]`` of function ``dep_f[d]`` (:class:`~msopt.fit.lags.LagBasis`).
     """
     basis = roots if isinstance(roots, LagBasis) else LagBasis(np.asarray(roots, dtype=float))
     kind = np.asarray(kind, dtype=np.int64).ravel()

@@ -43,9 +43,19 @@ def fit_roger(
     Parameters
     ----------
     data : AeroData
-    roots, lags, constraints, weighting
-        As for :func:`msopt.fit.fit_als`.
-    realization : {"auto", "rows", "columns"}
+        The table.
+    roots : array_like, shape (m,), optional
+        Distinct negative roots ``r_p``. Sorted decreasing in the result.
+    lags : int, optional
+        Number of roots, picked by :func:`msopt.fit.default_roots` (give exactly one of
+        ``roots`` and ``lags``).
+    constraints : Constraints or ConstraintTable, optional
+        Default ``Constraints()`` (match at k = 0, A2 = 0 on gust columns, the
+        kinematic limits on rigid-body columns), as for :func:`msopt.fit.fit_als`.
+    weighting : {"normalized", "none"}, PhysicalWeighting or ndarray, optional
+        Eq. 31 normalization (default), none, physical weights, or user weights of
+        shape (n_k, n_rows, n_cols) (:func:`msopt.weights.make_weights`).
+    realization : {"auto", "rows", "columns"}, optional
         ``"auto"`` (default) takes the one with fewer lag states,
         ``m min(n_rows, n_cols)`` (rows on a tie).
 
