@@ -55,18 +55,28 @@ def _casadi_blas_threads(n: int):
 
 
 def single_threaded(func):
-    """Run a fit with one BLAS thread, numpy's and the one inside CasADi's Ipopt (MUMPS):
-    the same inputs then give the same numbers, bit for bit, whatever the load of the
-    machine or its number of cores (multi-threaded reductions add in a different order;
-    measured: a transport fit stopped at 200 Ipopt iterations ended at eps_t 1.8000990
-    with two threads in MUMPS's BLAS and 1.8001024 with one), and a loaded machine does
-    not lose time to threads waiting on each other (measured on the transport table at
-    m = 12, 200 Ipopt iterations, on a shared 2-core machine: median wall time 25.7 s
-    against 33.6 s, system time 3.8 s against 10.3 s). On an idle machine a large table
-    loses the second core's share of the factorizations (the synthetic 100 x 100 x 20-k
-    table at m = 12, ``farm-bench``, one pair: 81 s against 54 s);
+    """Run a fit with one BLAS thread, numpy's and the one inside CasADi's Ipopt (MUMPS).
+
+    The same inputs then give the same numbers, bit for bit, whatever the load of the
+    machine or its number of cores (multi-threaded reductions add in a different order,
+    and a long Ipopt run can then end at a slightly different eps_t), and a loaded machine
+    does not lose time to threads waiting on each other. On an idle machine a large
+    table loses the other cores' share of the factorizations;
     ``NLPSettings(blas_threads=0)`` leaves CasADi's BLAS at its own count (one thread per
-    core) for such a case. The thread counts are restored afterwards."""
+    core) for such a case. The thread counts are restored afterwards.
+
+    Parameters
+    ----------
+    func : callable
+        A fit function; when it is called with a keyword ``settings`` that has a
+        ``blas_threads`` field (:class:`~msopt.fit.NLPSettings`), CasADi's BLAS runs
+        on that many threads instead of one (0: its own count).
+
+    Returns
+    -------
+    callable
+        ``func`` wrapped (``functools.wraps``), with the same signature.
+    """
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -81,6 +91,18 @@ def single_threaded(func):
 
 def check_roots(roots) -> np.ndarray:
     """Validate denominator roots and return them sorted decreasing (nearest 0 first).
+
+    Parameters
+    ----------
+    roots : array_like, shape (m,)
+        The roots ``r_p`` of the lag terms ``s / (s - r_p)`` (dimensionless, in reduced
+        frequency like k): finite, strictly negative and distinct (relative gap above
+        1e-9).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        The roots as floats, sorted decreasing.
 
     Raises
     ------
@@ -117,6 +139,23 @@ def default_roots(data: AeroData, n: int) -> np.ndarray:
     ``g = sqrt(0.05)``): geometrically spaced between 5 % of the highest tabulated
     reduced frequency and the highest one, the range the paper uses (roots -0.1
     to -2.4 for k up to 2).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table; its highest reduced frequency ``k_max`` scales the roots.
+    n : int
+        Number of roots, >= 1.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Sorted decreasing (nearest zero first).
+
+    Raises
+    ------
+    ValueError
+        ``n < 1``.
     """
     n = int(n)
     if n < 1:
@@ -136,7 +175,35 @@ def pick_roots(data: AeroData, roots, lags) -> np.ndarray:
 
 
 def prepare(data: AeroData, constraints, weighting) -> tuple[ConstraintTable, np.ndarray, str]:
-    """Resolve constraints and weights for ``data``."""
+    """Resolve constraints and weights for ``data``.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table.
+    constraints : Constraints, ConstraintTable or None
+        None means ``Constraints()``; a :class:`~msopt.constraints.Constraints` is
+        resolved against ``data``; a table must have the shape (n_rows, n_cols).
+    weighting : {"none", "normalized"}, PhysicalWeighting or array_like
+        As for :func:`msopt.weights.make_weights`.
+
+    Returns
+    -------
+    table : ConstraintTable
+        The constraints, term by term.
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights.
+    name : str
+        The weighting's name (``"none"``, ``"normalized"``, ``"physical"`` or
+        ``"user"``).
+
+    Raises
+    ------
+    TypeError
+        ``data`` not an AeroData, or ``constraints`` of another type.
+    ValueError
+        A constraint table of the wrong shape, or bad weights.
+    """
     if not isinstance(data, AeroData):
         raise TypeError(f"data must be an AeroData, got {type(data).__name__}")
     if constraints is None:
@@ -166,6 +233,20 @@ def check_size(data: AeroData, table: ConstraintTable, W: np.ndarray, m: int,
     Minimum-state: ``m (n_rows + n_cols) - m`` lag unknowns (one scale per root is a
     gauge) plus the ``3 n_rows n_cols`` coefficients, less the equality constraints;
     Roger: per term ``m + 3`` unknowns less its constraints, against its own equations.
+    Each nonzero weight gives two equations (real and imaginary parts).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        The resolved constraints (:func:`prepare`).
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights; zero weights give no equations.
+    m : int
+        Number of roots.
+    form : {"minimum-state", "roger"}, optional
+        The approximation counted. Default ``"minimum-state"``.
 
     Raises
     ------

@@ -18,7 +18,7 @@ roots, ``Phi' = dPhi/dr`` and ``Phi''`` add the blocks ``r_p r_q``
 ``r_p D_iq`` and ``r_p E_qj`` (Gauss-Newton products plus the residual terms with
 ``Phi'``), and the constraints their ``Phi'``, ``Phi''`` terms. CasADi's AD
 builds the same matrix (checked in the tests) but its construction time grows steeply
-with the table (about 2 minutes for 50 x 50 x 20 k at m = 12).
+with the size of the table.
 """
 
 from __future__ import annotations
@@ -45,7 +45,27 @@ def _lag_bases(k, R):
 class StructuredHessian(ca.Callback):
     """``hess_lag`` for Ipopt: (x, p, lam_f, lam_g) -> triu of the Lagrangian Hessian;
     with ``scaled``, (y, sigma, lam_f, lam_g) -> the Hessian in the scaled variables
-    ``y = x / sigma``, ``diag(sigma) H(x) diag(sigma)`` (``_Builder.variable_scale``)."""
+    ``y = x / sigma``, ``diag(sigma) H(x) diag(sigma)`` (``_Builder.variable_scale``).
+
+    Parameters
+    ----------
+    builder : msopt.fit.nlp._Builder
+        The NLP of :func:`msopt.fit.fit_nlp`: its table, weights, variable layout
+        (``slices``), constraint blocks and entries, and constraint scales
+        (``g_scale``); with fixed roots, the roots.
+    scale : float
+        The objective's scale: Ipopt minimizes ``f / scale``, ``f`` the squared error
+        of Eq. 30 (``sum rho^2``).
+    gauss_newton : bool, optional
+        The objective's part in Gauss-Newton form, ``2 J^T J / scale`` (no residual
+        curvature). Default False: the exact Hessian.
+    constraint_curvature : bool, optional
+        With ``gauss_newton``, keep the constraints' curvature (their multipliers'
+        terms); the exact Hessian always has it. Default True.
+    scaled : bool, optional
+        Inputs ``(y, sigma, lam_f, lam_g)`` with ``x = sigma * y`` (Ipopt started at a
+        projected optimum); default False: ``(x, p, lam_f, lam_g)`` with an empty ``p``.
+    """
 
     def __init__(self, builder, scale: float, *, gauss_newton: bool = False,
                  constraint_curvature: bool = True, scaled: bool = False):
@@ -241,7 +261,7 @@ class StructuredHessian(ca.Callback):
 
     def eval_buffer(self, arg, res):
         """Copy-free evaluation: the nonzeros straight into CasADi's output buffer (a
-        new DM per call cost as much as the Hessian itself on large tables)."""
+        new DM per call would copy every nonzero)."""
         y = np.frombuffer(arg[0], dtype=np.float64)
         sigma = np.frombuffer(arg[1], dtype=np.float64) if self.scaled else None
         lam_f = float(np.frombuffer(arg[2], dtype=np.float64)[0])
@@ -259,6 +279,25 @@ class StructuredHessian(ca.Callback):
         return h * (sigma[self._nz_row] * sigma[self._nz_col])
 
     def values(self, x, lam_f, lam):
+        """Nonzeros of the upper triangle of the Lagrangian's Hessian
+        ``lam_f f / scale + lam^T g`` at ``x``, in the order of the sparsity pattern
+        (compressed columns).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_x,)
+            The NLP variables (D, E, the roots when free, A0, A1, A2, at the builder's
+            ``slices``), unscaled.
+        lam_f : float
+            Multiplier of the objective.
+        lam : ndarray, shape (n_g,)
+            Multipliers of the unscaled constraints ``g`` (Ipopt's, of ``g / g_scale``,
+            divided by ``g_scale``).
+
+        Returns
+        -------
+        ndarray, shape (n_nz,)
+        """
         n_r, n_c, m = self.n_r, self.n_c, self.m
         sl = self.sl
         D = x[sl["D"]].reshape(m, n_r).T

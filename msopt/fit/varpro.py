@@ -14,10 +14,9 @@ Eq. 30 is a function of E alone,
 minimized here by Levenberg-Marquardt steps on the full Jacobian of Golub and Pereyra
 (1973; Kaufman's 1975 approximation of it plus the part in the span of the basis, see
 :func:`_normal_equations`). Alternating least squares crawls along the narrow valley the
-nearly collinear lag functions make (thousands of cycles on the bundled DLM tables at
-m = 12); the projected problem does not: on the fighter at m = 12 with fixed roots it
-reaches the fixed-root optimum in 93 steps (0.13 s on one thread) where 300 ALS cycles
-stop 37 % above it, and Ipopt started there confirms it in 2 iterations.
+nearly collinear lag functions make, and a capped number of cycles can stop well above
+the fixed-root optimum; the projected problem does not: it reaches that optimum in far
+fewer steps, and Ipopt started there confirms it within a few iterations.
 
 With free roots (:func:`refine_lags_and_roots`) the roots join E as unknowns, in
 ``u = log(-r)`` where the bounds and the minimum gap are linear; each column of ``Psi``
@@ -145,17 +144,16 @@ def _diagonal_normal_equations(s: _FreeDiag, Psi, T, E, PtP=None):
 
     The rows of a group without extra constraints and a diagonal R (one lag function per
     root): the same numbers as :func:`~msopt.fit._rowcon.rows_normal_equations`, from
-    the rows' QR factors and in fewer operations (1.5-2.9 times faster on the bundled
-    tables). Unknowns: E (row-major, ``(p, j)``), then, when ``T`` (the derivative of
-    Psi with respect to each root's own u, shape of Psi) is given, one per root. With
+    the rows' QR factors and in fewer operations. Unknowns: E (row-major, ``(p, j)``),
+    then, when ``T`` (the derivative of Psi with respect to each root's own u, shape of
+    Psi) is given, one per root. With
     ``U`` the Jacobian of the residual before projection and ``M = Q R`` a row's matrix,
     ``J = -(I - Q Q^T) U - Q R^-T (dM^T r)`` row by row. The two parts are orthogonal,
     so ``J^T J = U^T U - (Q^T U)^T (Q^T U) + S^T (R^T R)^-1 S`` with ``S`` the
     ``dM^T r`` (one non-zero per unknown), and ``J^T r = -U^T r`` (r is orthogonal to
-    Q). Kaufman's approximation drops the last term; on the fighter at m = 12 and a
-    minimum gap of 0.35 that left the steps' gain ratio at 0.3-0.8 and the iteration
-    at eps_t 0.020885 after 894 steps, where the full Jacobian reaches 0.020516 in
-    363.
+    Q). Kaufman's approximation drops the last term; with many roots and a minimum gap
+    that leaves the steps' gain ratios well below 1, and the iteration needs many more
+    steps and can stop at a higher eps_t than with the full Jacobian.
     """
     D, Q, r = s.x, s.Q, s.rd
     n_r, n_c, L, m = Psi.shape
@@ -374,9 +372,10 @@ class _FixedRoots:
 class Projection(NamedTuple):
     """Result of :func:`refine_lags` and :func:`refine_lags_and_roots`.
 
-    Attributes
+    Parameters
     ----------
     D : ndarray, shape (n_rows, m)
+        The least-squares D of the final E and roots (Eq. 28-29, row by row).
     E : ndarray, shape (m, n_cols)
         Rows of unit RMS norm per chain (the gauge is free; rebalance for reporting).
     R : ndarray, shape (m,)
@@ -407,13 +406,14 @@ def refine_lags(system: TermSystem, E: np.ndarray, *, max_iter: int = 200,
         The reduced per-term system of the roots (table constraints eliminated).
     E : ndarray, shape (m, n_cols)
         Starting E (for instance from alternating least squares).
-    max_iter : int
-        Cap on Levenberg-Marquardt steps.
-    rtol : float
+    max_iter : int, optional
+        Cap on Levenberg-Marquardt steps. Default 200.
+    rtol : float, optional
         Stop when a step lowers the squared error by less than ``rtol`` (relative).
+        Default 1e-10.
     constraints : RowConstraints, optional
         Linear extra constraints (:mod:`msopt.fit._rowcon`), met exactly at every step:
-        eliminated row by row with D.
+        eliminated row by row with D. Default none.
 
     Returns
     -------
@@ -444,8 +444,12 @@ def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rt
 
     Parameters
     ----------
-    data, table, W
-        The table, its resolved constraints and the weights.
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        Its resolved constraints.
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights.
     R : ndarray, shape (m,)
         Starting roots inside ``bounds`` and ``gap`` (chained ones only in order).
     E : ndarray, shape (m, n_cols)
@@ -454,8 +458,14 @@ def refine_lags_and_roots(data, table, W, R, E, *, bounds, gap, max_iter=200, rt
         ``(lo, hi)`` of the roots, ``lo < hi < 0``.
     gap : float
         Minimum relative separation ``r_{p+1} <= (1 + gap) r_p`` of roots not chained.
-    max_iter, rtol, constraints
-        As for :func:`refine_lags`.
+    max_iter : int, optional
+        Cap on Levenberg-Marquardt steps. Default 200.
+    rtol : float, optional
+        Stop when a step lowers the squared error by less than ``rtol`` (relative).
+        Default 1e-10.
+    constraints : RowConstraints, optional
+        Linear extra constraints, met exactly at every step (as for
+        :func:`refine_lags`). Default none.
     chained : array_like of bool, shape (m - 1,), optional
         Chained neighbours (default none: R diagonal).
 
@@ -506,19 +516,28 @@ def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints 
 
     Parameters
     ----------
-    data, table, W
-        The table, its resolved constraints and the weights.
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        Its resolved constraints.
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights.
     R : ndarray, shape (m,), or LagBasis
         The roots (R diagonal) or the lag functions.
     D : ndarray, shape (n_rows, m)
+        The lag matrix D (columns in the order of the roots).
     E : ndarray, shape (m, n_cols)
+        The lag matrix E (rows in the order of the roots).
     constraints : RowConstraints, optional
         Linear extra constraints that D, E and R meet (as returned by the projection).
+        Default none.
 
     Returns
     -------
     A0, A1, A2 : ndarray, shape (n_rows, n_cols)
+        The coefficients.
     eps : float
+        The total error eps_t (Eq. 30) of the point.
     """
     ts = build_term_system(data, table, W, R)
     v = ts.basis.lag_coefficients(D, E)
@@ -539,11 +558,16 @@ def root_sensitivity(data, table, W, R, E) -> np.ndarray:
 
     Parameters
     ----------
-    data, table, W
-        The table, its resolved constraints and the weights.
+    data : AeroData
+        The table.
+    table : ConstraintTable
+        Its resolved constraints.
+    W : ndarray, shape (n_k, n_rows, n_cols)
+        The weights.
     R : ndarray, shape (m,)
         The roots (R diagonal).
     E : ndarray, shape (m, n_cols)
+        The lag matrix E (rows in the order of R).
 
     Returns
     -------
