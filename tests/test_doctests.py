@@ -132,9 +132,10 @@ def test_public_api_documents_every_parameter(name):
     function's parameters go in its docstring; a class's constructor parameters
     (dataclass fields) in the class docstring; and each public method the class
     defines itself (no leading underscore, parameters beyond self/cls, not an override
-    of a base class from outside msopt) in the method's docstring. ``a, b : float``
-    names both; ``*args`` and ``**changes`` are named without their stars.
-    ``Other Parameters`` counts as well.
+    of a base class from outside msopt) in the method's docstring. A class whose
+    constructor has no signature (a subclass of ``dict`` such as ``FitResult``) is
+    checked for its methods only. ``a, b : float`` names both; ``*args`` and
+    ``**changes`` are named without their stars. ``Other Parameters`` counts as well.
     """
     missing = undocumented_parameters(name)
     if missing:
@@ -144,8 +145,6 @@ def test_public_api_documents_every_parameter(name):
 
 _OUTSIDE = ("DESIGN",)  # case-sensitive: DESIGN.md, "DESIGN section ..."
 _OUTSIDE_ANY_CASE = ("design section",)
-
-
 _PACKAGE = pathlib.Path(msopt.__file__).parent
 
 
