@@ -229,7 +229,7 @@ def bench_g():
     for name, m in (("ha145b", 6), ("fighter", 12), ("transport", 8), ("transport", 12)):
         p = problems.load(name)
         pk = pk_flutter(p.aero, p.structure, p.rho, p.velocities)
-        keep = PreserveFlutter(p.structure, p.rho, p.velocities).points_of(pk)
+        keep = PreserveFlutter(pk).points()
         kw = dict(lags=m, constraints=p.constraints, free_roots=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)

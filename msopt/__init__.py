@@ -8,7 +8,7 @@ problem file make it), and :func:`build` (the ``msopt build`` job).
 """
 
 from ._version import __version__
-from .aero import AeroData, Problem, Structure
+from .aero import AeroData, Structure
 from .ase import ase_model, closed_loop
 from .build import build
 from .constraints import INHERIT, Constraints, ConstraintTable, TermSpec
@@ -16,6 +16,7 @@ from .fit import FitResult, fit_als, fit_nlp, fit_roger
 from .flight import FlightCondition, SpeedSweep
 from .flutter import pk_flutter, statespace_flutter
 from .io import load_problem, read_npz, read_op4, write_npz
+from .problem import Problem
 from .spec import FitSpec, run_fit
 from .weights import normalized_weights, uniform_weights, weighted_magnitudes
 

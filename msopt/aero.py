@@ -16,15 +16,11 @@ velocity inputs (Karpel 1990, Eq. 1):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
-if TYPE_CHECKING:  # msopt.constraints imports this module
-    from .constraints import Constraints
-
-__all__ = ["AeroData", "Structure", "Problem", "Partition", "partition", "rigid_body_modes"]
+__all__ = ["AeroData", "Structure", "Partition", "partition", "rigid_body_modes"]
 
 
 def _floats(name: str, a) -> np.ndarray:
@@ -109,7 +105,7 @@ class AeroData:
         Indices of the structural columns that are rigid-body modes (zero
         stiffness), sorted. Their columns obey rigid-body kinematics at k -> 0
         (:mod:`msopt.rigid`), which the fits keep by default. A
-        :class:`Problem` fills this from its structure when it is not given.
+        :class:`~msopt.problem.Problem` fills this from its structure when it is not given.
 
     Raises
     ------
@@ -457,72 +453,3 @@ class Structure:
     def rigid_modes(self) -> tuple[int, ...]:
         """Coordinates with zero stiffness (:func:`rigid_body_modes`)."""
         return rigid_body_modes(self.K, self.M)
-
-
-@dataclass(frozen=True)
-class Problem:
-    """A table with, optionally, the structure and flight data that go with it.
-
-    Parameters
-    ----------
-    aero : AeroData
-    structure : Structure, optional
-    rho : float, optional
-        Air density (units of the data).
-    velocities : array_like, optional
-        True airspeeds for flutter sweeps.
-    name, description : str
-    constraints : msopt.constraints.Constraints, optional
-        The constraints recommended for fitting this table (bundled problems set
-        them, e.g. accepting Nastran's k = 1e-6 as the k = 0 point); ``None``
-        means the library default.
-    """
-
-    aero: AeroData
-    structure: Structure | None = None
-    rho: float | None = None
-    velocities: np.ndarray | None = None
-    name: str = ""
-    description: str = ""
-    constraints: Constraints | None = field(default=None, compare=False)
-
-    def __post_init__(self) -> None:
-        if self.constraints is not None:
-            from .constraints import Constraints
-
-            if not isinstance(self.constraints, Constraints):
-                raise ValueError(f"Problem.constraints must be a msopt.Constraints or None, "
-                                 f"got {type(self.constraints).__name__}")
-        if self.structure is not None and self.structure.n_s != self.aero.n_s:
-            raise ValueError(
-                f"structure has {self.structure.n_s} modes but the aerodynamic table has "
-                f"n_s = {self.aero.n_s}"
-            )
-        if self.structure is not None:
-            found = self.structure.rigid_modes
-            declared = self.aero.rigid_modes
-            if not declared and found:
-                object.__setattr__(self, "aero", self.aero.replace(rigid_modes=found))
-            elif declared and tuple(declared) != tuple(found):
-                raise ValueError(
-                    f"the table declares rigid_modes = {list(declared)} but the structure's "
-                    f"zero-stiffness modes are {list(found)}"
-                )
-        if self.structure is not None and self.aero.n_c:
-            msc = self.structure.Msc
-            if msc is not None and msc.shape[1] != self.aero.n_c:
-                raise ValueError(
-                    f"Msc has {msc.shape[1]} control columns but the table has "
-                    f"n_c = {self.aero.n_c}"
-                )
-        if self.rho is not None:
-            rho = float(self.rho)
-            if not np.isfinite(rho) or rho <= 0:
-                raise ValueError(f"rho must be positive, got {self.rho!r}")
-            object.__setattr__(self, "rho", rho)
-        if self.velocities is not None:
-            v = np.atleast_1d(_floats("velocities", self.velocities))
-            _check_finite("velocities", v)
-            if (v <= 0).any():
-                raise ValueError(f"velocities must be positive, got {v}")
-            object.__setattr__(self, "velocities", _readonly(v))

@@ -5,8 +5,9 @@ Python user can run them one by one, see README "Python API parity"):
 
 1. :func:`load_step`: load and validate the data (:func:`msopt.io.load_problem`), the
    flight condition, sensors, actuators, gains and weights -> :class:`BuildInputs`;
-2. :func:`fit_step`: the ``[fit]`` specification run by :func:`msopt.spec.run_fit`;
-3. :func:`pk_step`: the flutter baseline, p-k on the table;
+2. :func:`pk_step`: the flutter baseline, p-k on the table;
+3. :func:`fit_step`: the ``[fit]`` specification run by :func:`msopt.spec.run_fit`
+   (a flutter-preserving fit keeps the points of that baseline: p-k runs once);
 4. :func:`model_step`: the state-space model at the reference speed
    (:func:`msopt.ase.ase_model`; closed loop with :func:`msopt.ase.closed_loop` when
    actuators and a control law are given);
@@ -387,8 +388,9 @@ def _build(spec, out, progress, outputs) -> BuildResult:
     inputs = _timed(times, "load", lambda: load_step(spec, progress))
     done = {}  # what the steps made: on a failure the outputs step writes that much
     try:
-        done["fit"] = _timed(times, "fit", lambda: fit_step(spec, inputs, progress))
         done["pk"] = _timed(times, "pk", lambda: pk_step(spec, inputs, progress))
+        done["fit"] = _timed(times, "fit", lambda: fit_step(spec, inputs, progress,
+                                                            done["pk"]))
         done["model"], done["closed_loop"] = _timed(
             times, "model", lambda: model_step(spec, inputs, done["fit"], progress))
         checks = _timed(times, "checks", lambda: checks_step(spec, inputs, done["fit"],
@@ -439,7 +441,7 @@ def load_step(spec: BuildSpec, progress) -> BuildInputs:
                        actuators=tuple(checked["actuators"]), weighting=weighting)
 
 
-def fit_step(spec: BuildSpec, inputs: BuildInputs, progress):
+def fit_step(spec: BuildSpec, inputs: BuildInputs, progress, pk=None):
     """The fit of ``[fit]`` (:func:`msopt.spec.run_fit`, as ``msopt fit``); its
     RuntimeWarnings go to ``progress``.
 
@@ -452,6 +454,9 @@ def fit_step(spec: BuildSpec, inputs: BuildInputs, progress):
         and sweep.
     progress : callable
         Called with the step's name, one line per NLP start and each warning.
+    pk : FlutterResult, optional
+        The p-k baseline (:func:`pk_step`): the flutter points ``preserve_flutter``
+        keeps (without it p-k runs here).
 
     Returns
     -------
@@ -462,8 +467,8 @@ def fit_step(spec: BuildSpec, inputs: BuildInputs, progress):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
             res = run_fit(p.aero, spec.fit, constraints=inputs.constraints,
-                          weighting=inputs.weighting, structure=p.structure, rho=inputs.rho,
-                          velocities=inputs.velocities, progress=progress)
+                          weighting=inputs.weighting, structure=p.structure,
+                          sweep=inputs.sweep, flutter=pk, progress=progress)
         for w in caught:
             progress(f"warning: {w.message}")
         return res

@@ -54,7 +54,17 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     sub.add_parser("problems", help="list the bundled problems")
+    common = _common()
+    _fit_parser(sub, common)
+    _compare_parser(sub, common)
+    _roots_parser(sub, common)
+    _flutter_parser(sub)
+    _build_parser(sub)
+    return p
 
+
+def _common() -> argparse.ArgumentParser:
+    """The options of every command that fits a table."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("source", help="bundled problem name, .npz or .op4 file")
     add_arguments(WeightingSection, common, prefix="w_")
@@ -63,7 +73,10 @@ def _parser() -> argparse.ArgumentParser:
                         help=".op4 only: comma-separated reduced frequencies")
     common.add_argument("--b", type=float, help=".op4 only: reference semichord")
     common.add_argument("--json", action="store_true", help="print one JSON object")
+    return common
 
+
+def _fit_parser(sub, common) -> None:
     f = sub.add_parser(
         "fit", parents=[common],
         help="fit a rational approximation to a table",
@@ -78,6 +91,8 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--out", help="write the fit to this file (exactly this name; in an "
                                   "existing directory: DIR/fit.npz)")
 
+
+def _compare_parser(sub, common) -> None:
     c = sub.add_parser(
         "compare", parents=[common],
         help="eps_t and time vs number of roots: Roger, ALS, NLP fixed and free roots",
@@ -99,6 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     add_fit_arguments(c.add_argument_group("solver settings of the fits"), skip=SWEPT)
     c.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
     c.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+
+
+def _roots_parser(sub, common) -> None:
     rt = sub.add_parser(
         "roots", parents=[common],
         help="root-optimization study: fixed root-spacing rules against optimized roots",
@@ -126,6 +144,9 @@ def _parser() -> argparse.ArgumentParser:
     rt.add_argument("--out", help="write roots.json and roots.png to this directory "
                                   "(replaced as a whole)")
     rt.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+
+
+def _flutter_parser(sub) -> None:
     fl = sub.add_parser(
         "flutter",
         help="flutter by the p-k method on the table or from the state-space model",
@@ -149,6 +170,9 @@ def _parser() -> argparse.ArgumentParser:
     fl.add_argument("--b", type=float, help=".op4 only: reference semichord")
     fl.add_argument("--json", action="store_true", help="print one JSON object")
     fl.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+
+
+def _build_parser(sub) -> None:
     bd = sub.add_parser(
         "build",
         help="problem file -> fit -> state-space model -> checks -> report (the main job)",
@@ -161,7 +185,6 @@ def _parser() -> argparse.ArgumentParser:
     bd.add_argument("--out", help="output directory (default: [output] dir, else msopt-out)")
     bd.add_argument("--json", action="store_true", help="print summary.json to stdout")
     bd.add_argument("--quiet", action="store_true", help="no progress output")
-    return p
 
 
 def _linspace(text: str) -> np.ndarray:

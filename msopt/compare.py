@@ -31,8 +31,9 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from ._records import Record
-from .aero import AeroData, Problem
+from .aero import AeroData
 from .fit import default_roots
+from .problem import Problem
 from .spec import SWEPT, FitSpec, run_fit, settings_of, spec_for
 
 __all__ = ["METHODS", "ComparisonResult", "ComparisonRow", "FlutterCheck", "compare",
@@ -330,8 +331,7 @@ def _flutter_baseline(data: AeroData, flutter: FlutterCheck | None, methods):
     if "nlp_preserve" in methods:  # the points to keep, from this one p-k run
         from .fit import PreserveFlutter
 
-        keep = PreserveFlutter(flutter.structure, flutter.rho,
-                               flutter.velocities).points_of(pk)
+        keep = PreserveFlutter(pk).points()
     return baseline, keep
 
 
@@ -381,7 +381,7 @@ def compare(
     Parameters
     ----------
     data : AeroData or Problem
-        The table; a :class:`~msopt.aero.Problem` also gives its recommended
+        The table; a :class:`~msopt.problem.Problem` also gives its recommended
         constraints when ``constraints`` is None (as :func:`msopt.spec.run_fit`).
     lags : sequence of int
         Numbers of roots m (default 2..12).

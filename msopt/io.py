@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .aero import AeroData, Problem, Structure
+from .aero import AeroData, Structure
+from .problem import Problem
 
 __all__ = [
     "NPZ_KEYS", "read_npz", "write_npz", "read_op4", "load_problem", "aero_to_arrays",

@@ -72,7 +72,7 @@ def load(name: str):
 
     Returns
     -------
-    msopt.aero.Problem
+    msopt.problem.Problem
 
     Raises
     ------

@@ -31,8 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._records import Record
-from .aero import AeroData, Problem
+from .aero import AeroData
 from .compare import FlutterCheck, _flutter_errors, run_per_m
+from .problem import Problem
 from .spec import SWEPT, run_fit, settings_of, spec_for
 
 __all__ = ["RULES", "spacing_rule", "root_study", "RootStudy", "RootStudyRow"]
@@ -255,7 +256,7 @@ def root_study(
     Parameters
     ----------
     data : AeroData or Problem
-        The table; a :class:`~msopt.aero.Problem` also gives its recommended
+        The table; a :class:`~msopt.problem.Problem` also gives its recommended
         constraints when ``constraints`` is None.
     lags : sequence of int, optional
         Numbers of roots m (default 2..12).

@@ -317,7 +317,7 @@ def add_fit_arguments(parser: argparse.ArgumentParser, names=None, *,
 
 
 def run_fit(data, spec: FitSpec | None = None, *, constraints=None, weighting="normalized",
-            structure=None, rho=None, velocities=None, als=None, progress=None):
+            structure=None, sweep=None, flutter=None, als=None, progress=None):
     """Run one fit from a specification: the one place where the CLI, the build and
     :func:`~msopt.compare.compare` turn options into a fit.
 
@@ -329,7 +329,7 @@ def run_fit(data, spec: FitSpec | None = None, *, constraints=None, weighting="n
     Parameters
     ----------
     data : AeroData or Problem
-        The table; a :class:`~msopt.aero.Problem` also gives the recommended
+        The table; a :class:`~msopt.problem.Problem` also gives the recommended
         constraints (when ``constraints`` is None) and the structure, density and
         speed sweep of ``preserve_flutter``.
     spec : FitSpec, optional
@@ -338,8 +338,14 @@ def run_fit(data, spec: FitSpec | None = None, *, constraints=None, weighting="n
         Default: the problem's recommended ones, else ``Constraints()``.
     weighting : str, ndarray or PhysicalWeighting
         As for :func:`~msopt.fit.fit_als`.
-    structure, rho, velocities : optional
+    structure : Structure, optional
         For ``preserve_flutter`` (default: the problem's).
+    sweep : SpeedSweep, optional
+        For ``preserve_flutter``: the speed sweep of the p-k flutter points (default: the
+        problem's density and speeds).
+    flutter : FlutterResult, optional
+        For ``preserve_flutter``: :func:`~msopt.flutter.pk_flutter` on the table over
+        ``sweep``, when already made (it is not run again).
     als : FitResult, optional
         ``"nlp"``: the ALS fit at the spec's roots (or ``n_roots`` default roots), with
         the same constraints and weights, when already made (it is not made again).
@@ -354,10 +360,10 @@ def run_fit(data, spec: FitSpec | None = None, *, constraints=None, weighting="n
     ------
     ValueError
         Bad options or data (from the fit functions), or ``preserve_flutter`` without
-        a structure, density and speed sweep.
+        a structure and a speed sweep (or a p-k result).
     """
-    from .aero import Problem
     from .fit import PreserveFlutter, fit_als, fit_nlp, fit_roger
+    from .problem import Problem
 
     spec = spec or FitSpec()
     if isinstance(data, Problem):
@@ -365,8 +371,7 @@ def run_fit(data, spec: FitSpec | None = None, *, constraints=None, weighting="n
         data = problem.aero
         constraints = problem.constraints if constraints is None else constraints
         structure = problem.structure if structure is None else structure
-        rho = problem.rho if rho is None else rho
-        velocities = problem.velocities if velocities is None else velocities
+        sweep = problem.sweep if sweep is None else sweep
     start = spec.roots_or_count
     common = {"constraints": constraints, "weighting": weighting}
     if spec.method == "roger":
@@ -380,11 +385,14 @@ def run_fit(data, spec: FitSpec | None = None, *, constraints=None, weighting="n
         return als
     extra = list(spec.extra)
     if spec.preserve_flutter != "none":
-        if structure is None or rho is None or velocities is None:
-            raise ValueError("fit preserve_flutter needs a structure, an air density and a "
-                             "speed sweep")
-        extra.insert(0, PreserveFlutter(structure, rho, velocities,
-                                        first_only=spec.preserve_flutter == "first"))
+        if flutter is None:
+            if structure is None or sweep is None:
+                raise ValueError("fit preserve_flutter needs a structure, an air density and "
+                                 "a speed sweep")
+            from .flutter import pk_flutter
+
+            flutter = pk_flutter(data, structure, sweep=sweep)
+        extra.insert(0, PreserveFlutter(flutter, first_only=spec.preserve_flutter == "first"))
     free = spec.free
     if progress is not None:
         progress(f"fit: NLP, {'free' if free else 'fixed'} roots, {spec.starts} start(s)")

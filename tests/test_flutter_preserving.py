@@ -26,7 +26,7 @@ def _check(name, m, velocities=None, tol_pct=0.05, first_only=False, also=()):
     p = problems.load(name)
     V = p.velocities if velocities is None else velocities
     pk = pk_flutter(p.aero, p.structure, p.rho, V)
-    keep = PreserveFlutter(p.structure, p.rho, V, first_only=first_only)
+    keep = PreserveFlutter(pk, first_only=first_only)
     fit = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True,
                   extra=[keep, *also])
     plain = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True,
@@ -97,7 +97,8 @@ def test_flutter_point_validation():
         fit_nlp(p.aero, lags=2, extra=[FlutterPoint(speed=170.0, frequency=75.0,
                                                     mode=[1.0, 0.5, 0.0])])
     with pytest.raises(ValueError, match="no p-k flutter point between V = 50 and 100"):
-        fit_nlp(p.aero, lags=2, extra=[PreserveFlutter(p.structure, p.rho, [50.0, 100.0])])
+        fit_nlp(p.aero, lags=2, extra=[PreserveFlutter(
+            pk_flutter(p.aero, p.structure, p.rho, [50.0, 100.0]))])
 
 
 def test_compare_reports_the_lag_states_for_a_flutter_target():

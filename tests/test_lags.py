@@ -114,7 +114,7 @@ def test_projected_jacobian_matches_central_differences(name, chained, flutter):
     rc = None
     if flutter:
         pk = pk_flutter(p.aero, p.structure, p.rho, p.velocities)
-        pts = PreserveFlutter(p.structure, p.rho, p.velocities).points_of(pk)[:1]
+        pts = PreserveFlutter(pk).points()[:1]
         rc = RowConstraints([c.linear_rows(p.aero, table) for c in pts])
 
     def residual(u, E):

@@ -680,7 +680,7 @@ class FlutterPoint:
             A mode of the wrong size, or a tabulated ``k_f`` at which the table
             constraints already match every structural term.
         """
-        from ..flutter import QInterpolator
+        from ..interp import QInterpolator
 
         n = data.n_s
         if self.mode.size != n:
@@ -713,16 +713,14 @@ class FlutterPoint:
 
 @dataclass(frozen=True)
 class PreserveFlutter:
-    """One :class:`FlutterPoint` per p-k flutter crossing of a sweep of the table.
+    """One :class:`FlutterPoint` per flutter crossing of a p-k result on the table.
 
     Parameters
     ----------
-    structure : msopt.aero.Structure
-    rho : float
-    velocities : array_like
-        The speed sweep of :func:`msopt.flutter.pk_flutter`.
-    interpolation : {"cubic", "linear"}
-        As for the p-k method.
+    flutter : msopt.flutter.FlutterResult
+        :func:`msopt.flutter.pk_flutter` on the table, with the structure and speed sweep
+        the fit is for (the p-k run is not repeated: ``msopt build`` and
+        :func:`msopt.spec.run_fit` pass their baseline).
     first_only : bool
         Keep only the lowest flutter point (default: every crossing of the sweep).
 
@@ -731,36 +729,34 @@ class PreserveFlutter:
     The static behaviour needs no point of its own: with the k = 0 match (the default)
     ``Q~(0) = Q(0)``, so static divergence and control effectiveness of the model are
     those of the table.
+
+    Examples
+    --------
+    >>> from msopt import problems
+    >>> from msopt.flutter import pk_flutter
+    >>> p = problems.load("typical_section")
+    >>> keep = PreserveFlutter(pk_flutter(p.aero, p.structure, p.rho, p.velocities))
+    >>> [round(pt.speed, 1) for pt in keep.points()]
+    [170.3]
     """
 
-    structure: object
-    rho: float
-    velocities: object
-    interpolation: str = "cubic"
+    flutter: object
     first_only: bool = False
 
-    def points(self, data: AeroData) -> list:
-        """The flutter points of the p-k sweep on ``data``.
+    def __post_init__(self) -> None:
+        method = getattr(self.flutter, "method", None)
+        if method != "pk":
+            raise TypeError(f"PreserveFlutter.flutter must be a p-k result on the table "
+                            f"(msopt.flutter.pk_flutter), got "
+                            f"{type(self.flutter).__name__} (method {method!r})")
 
-        Raises
-        ------
-        ValueError
-            No flutter crossing in the sweep.
-        """
-        from ..flutter import pk_flutter
-
-        res = pk_flutter(data, self.structure, self.rho, self.velocities,
-                         interpolation=self.interpolation)
-        return self.points_of(res)
-
-    def points_of(self, res) -> list:
-        """The flutter points of a p-k result of this sweep (as :meth:`points`, without
-        running the p-k method again).
+    def points(self, data: AeroData | None = None) -> list:
+        """The flutter points of the p-k result.
 
         Parameters
         ----------
-        res : msopt.flutter.FlutterResult
-            ``pk_flutter`` on the table with this structure, density and sweep.
+        data : AeroData, optional
+            The table being fitted (unused: the points are the result's).
 
         Returns
         -------
@@ -771,12 +767,14 @@ class PreserveFlutter:
         ValueError
             No flutter crossing in the sweep.
         """
+        res = self.flutter
+        v = np.asarray(res.velocities, dtype=float)
         if not res.flutter:
-            v = np.asarray(self.velocities, dtype=float)
             raise ValueError(f"PreserveFlutter: no p-k flutter point between V = {v[0]:g} and "
                              f"{v[-1]:g} to preserve")
+        rho = float(2.0 * res.dynamic_pressures[0] / v[0] ** 2)
         pts = [FlutterPoint(speed=f["speed"], frequency=f["frequency_rad_s"], mode=phi,
-                            rho=self.rho)
+                            rho=rho)
                for f, phi in zip(res.flutter, res.flutter_modes, strict=True)]
         return pts[:1] if self.first_only else pts
 
