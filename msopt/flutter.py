@@ -14,7 +14,8 @@ other choice), beyond the highest tabulated k a straight line through the last t
 points, and ``Q_I(k)/k`` at ``k -> 0`` is the spline's slope at the first point. On the
 rigid-body columns of a free-free model the limits at k -> 0 are the kinematically
 consistent ones of :func:`msopt.rigid.rigid_kinematics` (a k = 0 point is added when
-the table has none), so the flight-dynamics zero roots stay at zero.
+the table has none), so the flight-dynamics zero roots stay at zero
+(:class:`msopt.interp.QInterpolator`).
 
 Branches. Each branch starts from an in-vacuo mode (by frequency, rigid-body modes
 first) and is followed by continuation in V, with internal steps of at most
@@ -59,7 +60,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline, interp1d
 from scipy.linalg import eig, eigh
 from scipy.optimize import brentq, linear_sum_assignment
 
@@ -68,6 +68,7 @@ from .aero import AeroData, Structure
 from .ase import ase_model, check_positive_definite
 from .fit.result import FitResult, slope_at_zero
 from .flight import FlightCondition, SpeedSweep
+from .interp import QInterpolator
 from .rigid import ANTISYMMETRIC_MOTIONS, SYMMETRIC_MOTIONS, motion_of, rigid_kinematics
 
 __all__ = [
@@ -86,89 +87,6 @@ MAX_STEP = 0.04
 BFF_PARTICIPATION = 0.5
 """Rigid-body share of a flutter eigenvector (mass-weighted) from which on an elastic
 branch's flutter is called body-freedom flutter (a rigid-body branch's always is)."""
-
-
-class QInterpolator:
-    """``Q_ss(ik)`` between the tabulated k (structural block).
-
-    Parameters
-    ----------
-    data : AeroData
-    kind : {"cubic", "linear"}
-    rigid_body : bool
-        Use the kinematically consistent limits at k -> 0 on the rigid-body columns
-        (module docstring; default True).
-    """
-
-    def __init__(self, data: AeroData, kind: str = "cubic", *, rigid_body: bool = True):
-        if kind not in ("cubic", "linear"):
-            raise ValueError(f"interpolation must be 'cubic' or 'linear', got {kind!r}")
-        n = data.n_s
-        Q = np.asarray(data.Q)[:, :n, :n]
-        self.k = np.asarray(data.k)
-        self.kmax = float(self.k[-1])
-        self.kind = kind
-        self._re, self._im, self._dim0 = self._splines(self.k, Q.real, Q.imag, None)
-        self.rigid = tuple(data.rigid_modes) if rigid_body else ()
-        if self.rigid:
-            kin = rigid_kinematics(data)
-            R = list(self.rigid)
-            Q0t, St = kin.Q0[:n], kin.slope[:n]
-            re, im = Q[:, :, R].real.copy(), Q[:, :, R].imag.copy()
-            if self.k[0] == 0.0:
-                kr = self.k
-                re[0], im[0] = Q0t, 0.0
-            else:
-                kr = np.r_[0.0, self.k]
-                re = np.concatenate([Q0t[None], re])
-                im = np.concatenate([np.zeros_like(Q0t)[None], im])
-            self._rig = self._splines(kr, re, im, St)
-            self._dim0 = np.array(self._dim0)
-            self._dim0[:, R] = St
-        self.Q0_real = self._eval(0.0)[0]
-        # beyond the table: straight lines through the last two points (a cubic's end
-        # polynomial runs away); p-k branches of high modes at low speed reach there
-        k1, k2 = self.k[-2], self.k[-1]
-        self._end = (Q[-1], (Q[-1] - Q[-2]) / (k2 - k1))
-
-    def _splines(self, k, re, im, slope0):
-        if self.kind == "cubic" and k.size >= 3:
-            if slope0 is None:
-                sr = CubicSpline(k, re, axis=0, bc_type="not-a-knot")
-                si = CubicSpline(k, im, axis=0, bc_type="not-a-knot")
-                d0 = si(k[0], 1)
-            else:  # rigid-body columns: Re even (zero slope), Im with the slope at 0
-                sr = CubicSpline(k, re, axis=0, bc_type=((1, np.zeros_like(re[0])), "not-a-knot"))
-                si = CubicSpline(k, im, axis=0, bc_type=((1, slope0), "not-a-knot"))
-                d0 = slope0
-        else:
-            sr = interp1d(k, re, axis=0, fill_value="extrapolate")
-            si = interp1d(k, im, axis=0, fill_value="extrapolate")
-            d0 = (im[1] - im[0]) / (k[1] - k[0]) if slope0 is None else slope0
-        return sr, si, d0
-
-    def _eval(self, k):
-        if k > self.kmax:
-            q2, slope = self._end
-            Q = q2 + (k - self.kmax) * slope
-            return Q.real, Q.imag
-        re, im = np.array(self._re(k)), np.array(self._im(k))
-        if self.rigid:
-            R = list(self.rigid)
-            re[:, R], im[:, R] = self._rig[0](k), self._rig[1](k)
-        return re, im
-
-    def __call__(self, k: float) -> np.ndarray:
-        """``Q_ss(ik)``, complex (n_s, n_s)."""
-        re, im = self._eval(k)
-        return re + 1j * im
-
-    def real_and_damping(self, k: float):
-        """``Q_R(k)`` and ``Q_I(k) / k`` (the slope of ``Q_I`` at ``k = 0``)."""
-        QR, QI = self._eval(k)
-        if k <= max(1e-9 * self.kmax, 0.0 if self.rigid else self.k[0]):
-            return QR, np.asarray(self._dim0)
-        return QR, QI / k
 
 
 def _restrained(data: AeroData, structure: Structure):
@@ -197,7 +115,7 @@ def divergence(data: AeroData, structure: Structure, rho: float, *,
     data : AeroData
         The table; ``Q_R(0)`` is the real part of its structural block (n_s, n_s) at
         k = 0, interpolated (extrapolated when the table has no k = 0 point) as in
-        :class:`QInterpolator`.
+        :class:`msopt.interp.QInterpolator`.
     structure : Structure
         Its stiffness ``K`` (n_s, n_s); with rigid-body modes ``M``, ``K`` and ``B``
         are restricted to the elastic modes.
