@@ -342,6 +342,44 @@ def _mac_matrix(Phi, Psi, M):
     return num / (na[:, None] * nc[None, :] + 1e-300)
 
 
+def _omega_low(omega0: np.ndarray) -> float:
+    """Frequency scale of the branch cost: a tenth of the lowest elastic in-vacuo
+    frequency ``omega0`` (rad/s), 1 without elastic modes."""
+    el = omega0[omega0 > 0]
+    return 0.1 * float(el.min()) if el.size else 1.0
+
+
+def _pk_matrix(Minv, B, K, q, b, V, QR, QIk):
+    """First-order matrix (2n, 2n) of ``M p^2 + (B - q b / V QIk) p + K - q QR`` (the
+    p-k eigenproblem of the module docstring; at k = 0 the quasi-steady one)."""
+    n = K.shape[0]
+    Bt = B - q * b / V * QIk
+    Kt = K - q * QR
+    return np.block([[np.zeros((n, n)), np.eye(n)],
+                     [-Minv @ Kt, -Minv @ Bt]])
+
+
+def _upper_half(lam, vec, n, omega_low):
+    """Eigenvalues in the closed upper half plane and the first ``n`` rows (the
+    structural part) of their eigenvectors."""
+    keep = lam.imag >= -1e-12 * (np.abs(lam) + omega_low)
+    return lam[keep], vec[:n, keep]
+
+
+def _branch_cost(lam, vec, p_ref, phi_ref, M, omega_low, zero_tol=None):
+    """Cost (n_branch, n_cand) of giving candidate root ``lam[c]`` (structural eigenvector
+    ``vec[:, c]``) to the branch with reference ``p_ref[r]``, ``phi_ref[:, r]``: minus the
+    mass-weighted MAC plus a small distance term; with ``zero_tol`` a penalty of 1 on
+    the roots with ``|lam| <= zero_tol`` (the neutral zero roots). The branches are
+    assigned jointly by a linear assignment on it."""
+    mac = _mac_matrix(phi_ref, vec, M)
+    dist = np.abs(lam[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + omega_low)
+    cost = -mac + 0.1 * np.minimum(dist, 10.0)
+    if zero_tol is not None:
+        cost = cost + 1.0 * (np.abs(lam) <= zero_tol)[None, :]
+    return cost
+
+
 def _modes(structure: Structure, rigid: tuple):
     """In-vacuo frequencies and mode shapes, rigid-body coordinates first (as unit
     coordinate vectors, mass-orthonormalized), then the elastic modes by frequency."""
@@ -398,8 +436,7 @@ class _PK:
         self.n = structure.n_s
         self.data = data
         self.omega0, self.modes = _modes(structure, data.rigid_modes)
-        el = self.omega0[self.omega0 > 0]
-        self.omega_low = 0.1 * float(el.min()) if el.size else 1.0
+        self.omega_low = _omega_low(self.omega0)
         self.omega_max = float(self.omega0.max()) if self.omega0.size else 1.0
         self.neutral_tol = neutral_tol
 
@@ -408,31 +445,24 @@ class _PK:
         return self.neutral_tol * max(self.omega_max, V / self.b)
 
     def matrix(self, V, k):
+        """First-order p-k matrix at speed V and reduced frequency k."""
         q = 0.5 * self.rho * V**2
         QR, QIk = self.Qi.real_and_damping(k)
-        n = self.n
-        Bt = self.B - q * self.b / V * QIk
-        Kt = self.K - q * QR
-        return np.block([[np.zeros((n, n)), np.eye(n)],
-                         [-self.Minv @ Kt, -self.Minv @ Bt]])
+        return _pk_matrix(self.Minv, self.B, self.K, q, self.b, V, QR, QIk)
 
     def candidates(self, V, k):
         """Eigenvalues in the closed upper half plane (real ones once) and their
         structural eigenvectors."""
         lam, vec = np.linalg.eig(self.matrix(V, k))
-        keep = lam.imag >= -1e-12 * (np.abs(lam) + self.omega_low)
-        lam, vec = lam[keep], vec[: self.n, keep]
+        lam, vec = _upper_half(lam, vec, self.n, self.omega_low)
         lam = np.where(np.abs(lam.imag) <= 1e-12 * (np.abs(lam) + self.omega_low),
                        lam.real + 0j, lam)
         return lam, vec
 
     def assign(self, lam, vec, p_ref, phi_ref, V, penalty=False):
         """Joint assignment of candidates to all branches: column index per branch."""
-        mac = _mac_matrix(phi_ref, vec, self.M)
-        dist = np.abs(lam[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + self.omega_low)
-        cost = -mac + 0.1 * np.minimum(dist, 10.0)
-        if penalty:
-            cost = cost + 1.0 * (np.abs(lam) <= self.tol(V))[None, :]
+        cost = _branch_cost(lam, vec, p_ref, phi_ref, self.M, self.omega_low,
+                            self.tol(V) if penalty else None)
         rows, cols = linear_sum_assignment(cost)
         out = np.empty(p_ref.size, dtype=int)
         out[rows] = cols
@@ -814,32 +844,23 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     M = structure.M
     n_s = data.n_s
     omega0, modes = _modes(structure, data.rigid_modes)
-    el = omega0[omega0 > 0]
-    w_low = 0.1 * float(el.min()) if el.size else 1.0
+    w_low = _omega_low(omega0)
     p_ref = 1j * omega0.astype(complex)
     phi_ref = modes.astype(complex)
     nr = len(data.rigid_modes)
     if nr:  # rigid-body references: the fit's quasi-steady roots (A0 and slope at k = 0)
         fc = cond(fine[0])
         S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
-        Kq = structure.K - fc.q * np.asarray(fit.A0)[:n_s, :n_s]
-        Bq = structure.B - fc.q * data.b / fc.V * S
-        Mi = np.linalg.inv(M)
-        Aq = np.block([[np.zeros((n_s, n_s)), np.eye(n_s)], [-Mi @ Kq, -Mi @ Bq]])
-        lq, vq = np.linalg.eig(Aq)
-        up = lq.imag >= -1e-12 * (np.abs(lq) + w_low)
-        lq, vq = lq[up], vq[:n_s, up]
-        mq = _mac_matrix(phi_ref, vq, M)
-        dq = np.abs(lq[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + w_low)
-        cq = -mq + 0.1 * np.minimum(dq, 10.0) + (np.abs(lq) <= tols[0])[None, :]
+        Aq = _pk_matrix(np.linalg.inv(M), structure.B, structure.K, fc.q, data.b, fc.V,
+                        np.asarray(fit.A0)[:n_s, :n_s], S)
+        lq, vq = _upper_half(*np.linalg.eig(Aq), n_s, w_low)
+        cq = _branch_cost(lq, vq, p_ref, phi_ref, M, w_low, tols[0])
         rq, colq = linear_sum_assignment(cq)
         for r, c in zip(rq, colq, strict=True):
             if r < nr:
                 p_ref[r], phi_ref[:, r] = lq[c], vq[:, c]
     lam0 = tracks[0]
-    mac = _mac_matrix(phi_ref, vec0[:n_s], M)
-    dist = np.abs(lam0[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + w_low)
-    cost = -mac + 0.1 * np.minimum(dist, 10.0)
+    cost = _branch_cost(lam0, vec0[:n_s], p_ref, phi_ref, M, w_low)
     rows, cols = linear_sum_assignment(cost)
     names = ["aerodynamic lag"] * tracks.shape[1]
     rigid_track = np.zeros(tracks.shape[1], dtype=bool)
