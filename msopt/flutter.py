@@ -612,84 +612,129 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float | None = None, v
     rho, velocities = _sweep(rho, velocities, sweep)
     v = _check_inputs(data, structure, rho, velocities)
     rho = float(rho)
-    if not 0 < max_step <= 0.5:
-        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+    _check_max_step(max_step)
     pk = _PK(data, structure, rho, interpolation, neutral_tol)
-    n = structure.n_s
-    R = list(data.rigid_modes)
     fine, where = _fine_grid(v, max_step)
-    p_ref = 1j * pk.omega0.astype(complex)
-    phi_ref = pk.modes.astype(complex)
-    n_fine = fine.size
-    roots = np.zeros((n_fine, n), dtype=complex)
-    vecs = np.zeros((n_fine, n, n), dtype=complex)
-    unconverged = 0
-    for iv, V in enumerate(fine):
-        p, phi, bad = pk.step(V, p_ref, phi_ref, penalty=(iv == 0 and bool(R)))
-        unconverged += bad
-        roots[iv], vecs[iv] = p, phi
-        p_ref, phi_ref = p, phi
-    if unconverged:  # heavily damped branches whose k iteration has no fixed point
-        log.info("p-k: %d branch solutions reached the iteration cap", unconverged)
+    roots, vecs = _pk_branches(pk, fine)
     tols = np.array([pk.tol(V) for V in fine])
     g = _damping(roots, tols[:, None])
-    names = []
-    for j in range(n):
-        if j < len(R):
-            names.append(_rigid_root_name(roots[0, j], vecs[0, :, j], pk.M, data, tols[0],
-                                          R[j]))
-        else:
-            e = np.abs(pk.modes[:, j])
-            names.append(data.col_labels[int(np.argmax(e))])
-    unstable = (roots[0].real > tols[0]) & (g[0] > 0)
-    if unstable.any():
-        j = int(np.argmax(np.where(unstable, roots[0].real, -np.inf)))
-        raise ValueError(
-            f"the first speed V = {v[0]:g} is already unstable (branch {j} "
-            f"{names[j]!r}, root {roots[0, j]:.4g}, g = {g[0, j]:.3g}); start the velocity "
-            f"range lower"
-        )
-    flutter = []
-    for j in range(n):
-        osc = roots[:, j].imag > tols
-        for iv in range(n_fine - 1):
-            if not (osc[iv] and osc[iv + 1] and roots[iv, j].real <= 0 < roots[iv + 1, j].real):
-                continue
-            pr, fr = roots[iv], vecs[iv]
-
-            def re_at(V, j=j, pr=pr, fr=fr):
-                return pk.solve_branch(j, V, pr, fr)[0].real
-
-            a, b = fine[iv], fine[iv + 1]
-            try:
-                Vf = brentq(re_at, a, b, xtol=1e-10 * b)
-            except ValueError:
-                Vf = a - roots[iv, j].real * (b - a) / (roots[iv + 1, j].real - roots[iv, j].real)
-                warnings.warn(
-                    f"p-k: the flutter point of branch {j} ({names[j]}) between V = {a:g} and "
-                    f"{b:g} could not be refined by a root solve; linear interpolation used",
-                    RuntimeWarning, stacklevel=2)
-            pf, phif, _ = pk.solve_branch(j, Vf, pr, fr)
-            mech, share = _mechanism(names[j], phif, pk.M, data, j < len(R))
-            pt = _point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j, names[j], mech, share)
-            flutter.append((pt, phif))
-    flutter.sort(key=lambda r: r[0]["speed"])
-    modes = [phi for _, phi in flutter]
-    flutter = [pt for pt, _ in flutter]
-    if R:
-        div = [DivergencePoint(speed=float(Vd), dynamic_pressure=0.5 * rho * Vd**2,
-                               kind="free")
-               for Vd in _zero_crossings(pk.n_unstable_real, fine)]
-        div += divergence(data, structure, rho, interpolation=interpolation)[:1]
-        div.sort(key=lambda r: r.speed)
-    else:
-        div = divergence(data, structure, rho, interpolation=interpolation)[:1]
+    names = _pk_branch_names(pk, roots[0], vecs[0], tols[0])
+    _check_pk_start(v[0], roots[0], g[0], tols[0], names)
+    flutter, modes = _pk_flutter_points(pk, fine, roots, vecs, tols, names)
+    div = _pk_divergence(pk, structure, fine, interpolation)
     sel = where
     return FlutterResult(method="pk", velocities=v, dynamic_pressures=0.5 * rho * v**2,
                          damping=g[sel], frequency=roots[sel].imag, roots=roots[sel],
                          flutter=flutter, divergence=div, units=units, b=data.b,
                          branch_names=tuple(names), neutral_tol=neutral_tol,
-                         rigid_branches=tuple(range(len(R))), flutter_modes=modes)
+                         rigid_branches=tuple(range(len(data.rigid_modes))),
+                         flutter_modes=modes)
+
+
+def _check_max_step(max_step):
+    """ValueError for a continuation step outside (0, 0.5]."""
+    if not 0 < max_step <= 0.5:
+        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+
+
+def _pk_branches(pk, fine):
+    """Every branch continued over the speeds ``fine`` from the in-vacuo modes: the roots
+    (n_fine, n) and structural eigenvectors (n_fine, n, n)."""
+    n = pk.n
+    rigid = bool(pk.data.rigid_modes)
+    p_ref = 1j * pk.omega0.astype(complex)
+    phi_ref = pk.modes.astype(complex)
+    roots = np.zeros((fine.size, n), dtype=complex)
+    vecs = np.zeros((fine.size, n, n), dtype=complex)
+    unconverged = 0
+    for iv, V in enumerate(fine):
+        p, phi, bad = pk.step(V, p_ref, phi_ref, penalty=(iv == 0 and rigid))
+        unconverged += bad
+        roots[iv], vecs[iv] = p, phi
+        p_ref, phi_ref = p, phi
+    if unconverged:  # heavily damped branches whose k iteration has no fixed point
+        log.info("p-k: %d branch solutions reached the iteration cap", unconverged)
+    return roots, vecs
+
+
+def _pk_branch_names(pk, p0, phi0, tol0):
+    """Branch names from the first speed's roots ``p0`` and eigenvectors ``phi0``: the
+    flight-dynamics root of a rigid-body branch, else the largest coordinate of its
+    in-vacuo mode."""
+    data = pk.data
+    R = list(data.rigid_modes)
+    names = []
+    for j in range(pk.n):
+        if j < len(R):
+            names.append(_rigid_root_name(p0[j], phi0[:, j], pk.M, data, tol0, R[j]))
+        else:
+            e = np.abs(pk.modes[:, j])
+            names.append(data.col_labels[int(np.argmax(e))])
+    return names
+
+
+def _check_pk_start(V0, p0, g0, tol0, names):
+    """ValueError when a branch is unstable at the first speed ``V0``."""
+    unstable = (p0.real > tol0) & (g0 > 0)
+    if unstable.any():
+        j = int(np.argmax(np.where(unstable, p0.real, -np.inf)))
+        raise ValueError(
+            f"the first speed V = {V0:g} is already unstable (branch {j} "
+            f"{names[j]!r}, root {p0[j]:.4g}, g = {g0[j]:.3g}); start the velocity "
+            f"range lower"
+        )
+
+
+def _pk_flutter_points(pk, fine, roots, vecs, tols, names):
+    """Flutter points (sorted by speed) and their eigenvectors: every oscillatory branch
+    whose real part crosses zero upwards between two speeds of ``fine``."""
+    flutter = []
+    for j in range(pk.n):
+        osc = roots[:, j].imag > tols
+        for iv in range(fine.size - 1):
+            if not (osc[iv] and osc[iv + 1] and roots[iv, j].real <= 0 < roots[iv + 1, j].real):
+                continue
+            flutter.append(_pk_crossing(pk, fine, roots, vecs, iv, j, names[j]))
+    flutter.sort(key=lambda r: r[0]["speed"])
+    return [pt for pt, _ in flutter], [phi for _, phi in flutter]
+
+
+def _pk_crossing(pk, fine, roots, vecs, iv, j, name):
+    """Branch ``j``'s crossing between ``fine[iv]`` and ``fine[iv + 1]``, refined by a root
+    solve on ``Re p(V)`` (linear interpolation, with a warning, where that fails): the
+    flutter point and its eigenvector."""
+    data = pk.data
+    pr, fr = roots[iv], vecs[iv]
+
+    def re_at(V):
+        return pk.solve_branch(j, V, pr, fr)[0].real
+
+    a, b = fine[iv], fine[iv + 1]
+    try:
+        Vf = brentq(re_at, a, b, xtol=1e-10 * b)
+    except ValueError:
+        Vf = a - roots[iv, j].real * (b - a) / (roots[iv + 1, j].real - roots[iv, j].real)
+        warnings.warn(  # stacklevel: the caller of pk_flutter
+            f"p-k: the flutter point of branch {j} ({name}) between V = {a:g} and "
+            f"{b:g} could not be refined by a root solve; linear interpolation used",
+            RuntimeWarning, stacklevel=4)
+    pf, phif, _ = pk.solve_branch(j, Vf, pr, fr)
+    mech, share = _mechanism(name, phif, pk.M, data, j < len(data.rigid_modes))
+    pt = _point(Vf, 0.5 * pk.rho * Vf**2, pf.imag, data.b, j, name, mech, share)
+    return pt, phif
+
+
+def _pk_divergence(pk, structure, fine, interpolation):
+    """The p-k sweep's divergence, sorted by speed: with rigid-body modes every free one
+    in the sweep and the lowest restrained one, else the lowest static one."""
+    data, rho = pk.data, pk.rho
+    if not data.rigid_modes:
+        return divergence(data, structure, rho, interpolation=interpolation)[:1]
+    div = [DivergencePoint(speed=float(Vd), dynamic_pressure=0.5 * rho * Vd**2, kind="free")
+           for Vd in _zero_crossings(pk.n_unstable_real, fine)]
+    div += divergence(data, structure, rho, interpolation=interpolation)[:1]
+    div.sort(key=lambda r: r.speed)
+    return div
 
 
 def _diagnose(lam, vec, fit, structure, fc, tol):
@@ -782,8 +827,7 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     if (rho is None) == (V is None):
         raise ValueError("give rho with velocities (constant density) or V with "
                          "dynamic_pressures (constant speed)")
-    if not 0 < max_step <= 0.5:
-        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+    _check_max_step(max_step)
     if rho is not None:
         if velocities is None:
             raise ValueError("velocities are needed with rho")
