@@ -820,7 +820,33 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
         Bad inputs; an oscillatory root inside the table's k range unstable at the
         first point (flutter below the sweep: start it lower).
     """
-    data = fit.data
+    xs, cond = _ss_conditions(fit.data, structure, rho, velocities, V, dynamic_pressures,
+                              sweep, max_step)
+    ss = _StateSpace(fit, structure, cond, neutral_tol)
+    fine, where = _fine_grid(xs, max_step)
+    tracks, vec0 = _ss_tracks(ss, fine, where, xs.size, callback)
+    tols = np.array([ss.tol(x) for x in fine])
+    fc0 = cond(fine[0])
+    names, rigid_track = _ss_branch_names(ss, tracks[0], vec0, tols[0], fc0)
+    unstable = _ss_unstable_at_start(ss, tracks[0], vec0, tols[0], names, fc0)
+    flutter, modes = _ss_flutter_points(ss, fine, tracks, tols, names, rigid_track)
+    div = _ss_divergence(ss, fine)
+    vel = np.array([cond(x).V for x in fine])
+    qv = np.array([cond(x).q for x in fine])
+    damping = tracks.real / (np.abs(tracks) + 1e-300)
+    sel = where
+    return FlutterResult(method="statespace", velocities=vel[sel], dynamic_pressures=qv[sel],
+                         damping=damping[sel], frequency=np.abs(tracks[sel].imag),
+                         roots=tracks[sel], flutter=flutter, divergence=div, units=units,
+                         b=fit.data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
+                         unstable_at_start=unstable,
+                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)),
+                         flutter_modes=modes)
+
+
+def _ss_conditions(data, structure, rho, velocities, V, dynamic_pressures, sweep, max_step):
+    """The checked points ``xs`` of a state-space sweep (speeds at constant density, or
+    dynamic pressures at constant speed) and ``cond(x)``, the flight condition at each."""
     rho, velocities = _sweep(rho, velocities, sweep)
     if structure is None:
         raise ValueError("flutter needs the structure (M, K): none given")
@@ -846,82 +872,115 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
 
         def cond(x):
             return FlightCondition.from_q(x, Vc)
-    fine, where = _fine_grid(xs, max_step)
-    omega_max = float(np.sqrt(max(np.linalg.eigvals(np.linalg.solve(structure.M,
-                                                                     structure.K)).real.max(),
-                                  0.0)))
+    return xs, cond
 
-    def tol_at(fc):
-        return neutral_tol * max(omega_max, fc.V / data.b)
 
-    def eig_at(x, vectors=False):
-        A = ase_model(fit, structure, cond(x), hinge_outputs=False).A
+class _StateSpace:
+    """The ASE model (Eq. 11-12) along a sweep: its eigenvalues at a point ``x`` of the
+    sweep (a speed or a dynamic pressure, flight condition ``cond(x)``) and the
+    neutral-stability tolerance there."""
+
+    def __init__(self, fit, structure, cond, neutral_tol):
+        self.fit, self.structure, self.cond = fit, structure, cond
+        self.data = fit.data
+        self.neutral_tol = neutral_tol
+        w2 = np.linalg.eigvals(np.linalg.solve(structure.M, structure.K)).real.max()
+        self.omega_max = float(np.sqrt(max(w2, 0.0)))
+
+    def tol(self, x):
+        """Absolute neutral-stability tolerance at the point x (1/s)."""
+        return self.neutral_tol * max(self.omega_max, self.cond(x).V / self.data.b)
+
+    def eig(self, x, vectors=False):
+        """Eigenvalues (and eigenvectors with ``vectors``) of the model at the point x."""
+        A = ase_model(self.fit, self.structure, self.cond(x), hinge_outputs=False).A
         return np.linalg.eig(A) if vectors else np.linalg.eigvals(A)
 
-    def n_unstable_real(x):
-        ev = eig_at(x)
-        t = tol_at(cond(x))
+    def n_unstable_real(self, x):
+        """Real eigenvalues above the neutral tolerance at the point x."""
+        ev = self.eig(x)
+        t = self.tol(x)
         return int(np.sum((np.abs(ev.imag) <= t) & (ev.real > t)))
 
-    ev0, vec0 = eig_at(fine[0], vectors=True)
+
+def _ss_tracks(ss, fine, where, n_points, callback):
+    """Every eigenvalue tracked over the points ``fine`` by a linear assignment between
+    consecutive points, those of the first point ordered by frequency; the tracks that
+    start in the upper half plane or on the real axis (n_fine, n_track) and their
+    eigenvectors at the first point."""
+    ev0, vec0 = ss.eig(fine[0], vectors=True)
     order = np.lexsort((ev0.real, ev0.imag))
     ev0, vec0 = ev0[order], vec0[:, order]
-    N = ev0.size
-    tracks = np.zeros((fine.size, N), dtype=complex)
+    tracks = np.zeros((fine.size, ev0.size), dtype=complex)
     tracks[0] = ev0
     done = 0
     for i in range(1, fine.size):
-        ev = eig_at(fine[i])
+        ev = ss.eig(fine[i])
         cost = np.abs(tracks[i - 1][:, None] - ev[None, :])
         r, c = linear_sum_assignment(cost)
         tracks[i, r] = ev[c]
         if callback is not None and i in where:
             done += 1
-            callback(done + 1, xs.size)
-    t0 = tol_at(cond(fine[0]))
-    keep = np.flatnonzero(tracks[0].imag >= -t0)
-    tracks, vec0 = tracks[:, keep], vec0[:, keep]
-    tols = np.array([tol_at(cond(x)) for x in fine])
-    # names from the first point: the roots assigned jointly to the in-vacuo modes (as
-    # the p-k branches start) carry the mode names, rigid-body ones their flight-
-    # dynamics names; the others are aerodynamic lag roots
-    M = structure.M
+            callback(done + 1, n_points)
+    keep = np.flatnonzero(tracks[0].imag >= -ss.tol(fine[0]))
+    return tracks[:, keep], vec0[:, keep]
+
+
+def _ss_branch_names(ss, lam0, vec0, tol0, fc0):
+    """Names of the tracks from the first point (roots ``lam0``, eigenvectors ``vec0``):
+    the roots assigned jointly to the in-vacuo modes (as the p-k branches start) carry
+    the mode names, rigid-body ones their flight-dynamics names, the others are
+    aerodynamic lag roots; and which tracks are rigid-body branches."""
+    data, M = ss.data, ss.structure.M
     n_s = data.n_s
-    omega0, modes = _modes(structure, data.rigid_modes)
+    omega0, modes = _modes(ss.structure, data.rigid_modes)
     w_low = _omega_low(omega0)
     p_ref = 1j * omega0.astype(complex)
     phi_ref = modes.astype(complex)
-    nr = len(data.rigid_modes)
-    if nr:  # rigid-body references: the fit's quasi-steady roots (A0 and slope at k = 0)
-        fc = cond(fine[0])
-        S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
-        Aq = _pk_matrix(np.linalg.inv(M), structure.B, structure.K, fc.q, data.b, fc.V,
-                        np.asarray(fit.A0)[:n_s, :n_s], S)
-        lq, vq = _upper_half(*np.linalg.eig(Aq), n_s, w_low)
-        cq = _branch_cost(lq, vq, p_ref, phi_ref, M, w_low, tols[0])
-        rq, colq = linear_sum_assignment(cq)
-        for r, c in zip(rq, colq, strict=True):
-            if r < nr:
-                p_ref[r], phi_ref[:, r] = lq[c], vq[:, c]
-    lam0 = tracks[0]
+    if data.rigid_modes:
+        p_ref, phi_ref = _quasi_steady_references(ss.fit, ss.structure, fc0, p_ref, phi_ref,
+                                                  w_low, tol0)
     cost = _branch_cost(lam0, vec0[:n_s], p_ref, phi_ref, M, w_low)
     rows, cols = linear_sum_assignment(cost)
-    names = ["aerodynamic lag"] * tracks.shape[1]
-    rigid_track = np.zeros(tracks.shape[1], dtype=bool)
+    names = ["aerodynamic lag"] * lam0.size
+    rigid_track = np.zeros(lam0.size, dtype=bool)
     for r, c in zip(rows, cols, strict=True):
         if r < len(data.rigid_modes):
-            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tols[0],
+            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tol0,
                                         data.rigid_modes[r])
             rigid_track[c] = True
         else:
             names[c] = data.col_labels[int(np.argmax(np.abs(modes[:, r])))]
-    # roots unstable at the first point
+    return names, rigid_track
+
+
+def _quasi_steady_references(fit, structure, fc, p_ref, phi_ref, omega_low, zero_tol):
+    """The references of the rigid-body branches replaced by the fit's quasi-steady roots
+    at the flight condition ``fc`` (``A0`` and the slope at k = 0), assigned jointly to
+    all branches with the penalty on the neutral zero roots."""
+    data = fit.data
+    n_s = data.n_s
+    S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
+    A = _pk_matrix(np.linalg.inv(structure.M), structure.B, structure.K, fc.q, data.b, fc.V,
+                   np.asarray(fit.A0)[:n_s, :n_s], S)
+    lq, vq = _upper_half(*np.linalg.eig(A), n_s, omega_low)
+    cost = _branch_cost(lq, vq, p_ref, phi_ref, structure.M, omega_low, zero_tol)
+    p_ref, phi_ref = p_ref.copy(), phi_ref.copy()
+    for r, c in zip(*linear_sum_assignment(cost), strict=True):
+        if r < len(data.rigid_modes):
+            p_ref[r], phi_ref[:, r] = lq[c], vq[:, c]
+    return p_ref, phi_ref
+
+
+def _ss_unstable_at_start(ss, lam0, vec0, tol0, names, fc0):
+    """The tracks unstable at the first point, each with its cause (and a RuntimeWarning);
+    ValueError for an oscillatory one inside the table's k range."""
+    data = ss.data
     unstable = []
-    fc0 = cond(fine[0])
-    for j in np.flatnonzero(tracks[0].real > tols[0]):
-        lam = tracks[0, j]
-        cause = _diagnose(lam, vec0[:, j], fit, structure, fc0, tols[0])
-        real = abs(lam.imag) <= tols[0]
+    for j in np.flatnonzero(lam0.real > tol0):
+        lam = lam0[j]
+        cause = _diagnose(lam, vec0[:, j], ss.fit, ss.structure, fc0, tol0)
+        real = abs(lam.imag) <= tol0
         k = abs(lam.imag) * data.b / fc0.V
         if not real and k <= data.k[-1]:
             raise ValueError(f"the first point of the sweep is already unstable (eigenvalue "
@@ -929,10 +988,16 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
         unstable.append({"root": [float(lam.real), float(lam.imag)], "branch": names[j],
                          "kind": "real" if real else "oscillatory", "cause": cause})
         warnings.warn(f"state-space model unstable at the first point of the sweep: root "
-                      f"{lam:.4g} ({names[j]}): {cause}", RuntimeWarning, stacklevel=2)
+                      f"{lam:.4g} ({names[j]}): {cause}", RuntimeWarning,
+                      stacklevel=3)  # the caller of statespace_flutter
+    return unstable
+
+
+def _ss_flutter_points(ss, fine, tracks, tols, names, rigid_track):
+    """Flutter points (sorted by dynamic pressure, then speed) and their structural
+    eigenvectors: every oscillatory track, stable at the first point, whose real part
+    crosses zero upwards between two points of ``fine``."""
     started_unstable = tracks[0].real > tols[0]
-    vel = np.array([cond(x).V for x in fine])
-    qv = np.array([cond(x).q for x in fine])
     flutter = []
     for j in range(tracks.shape[1]):
         if started_unstable[j]:
@@ -942,47 +1007,51 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
             if not (abs(a.imag) > tols[i] and abs(bb.imag) > tols[i + 1]
                     and a.real <= 0 < bb.real):
                 continue
-
-            def re_at(x, i=i, j=j):
-                ev = eig_at(x)
-                t = (x - fine[i]) / (fine[i + 1] - fine[i])
-                guess = tracks[i, j] + t * (tracks[i + 1, j] - tracks[i, j])
-                return ev[np.argmin(np.abs(ev - guess))]
-
-            try:
-                xf = brentq(lambda x: re_at(x).real, fine[i], fine[i + 1],
-                            xtol=1e-12 * fine[i + 1])
-            except ValueError:
-                xf = fine[i] - a.real * (fine[i + 1] - fine[i]) / (bb.real - a.real)
-                warnings.warn(
-                    f"state space: the flutter point of branch {j} ({names[j]}) could not "
-                    f"be refined by a root solve; linear interpolation used",
-                    RuntimeWarning, stacklevel=2)
-            lam = re_at(xf)
-            fc = cond(xf)
-            ev, vv = eig_at(xf, vectors=True)
-            c = int(np.argmin(np.abs(ev - lam)))
-            mech, share = _mechanism(names[j], vv[:n_s, c], M, data, rigid_track[j])
-            pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, names[j], mech, share)
-            flutter.append((pt, vv[:n_s, c]))
+            flutter.append(_ss_crossing(ss, fine, tracks, i, j, names[j], rigid_track[j]))
     flutter.sort(key=lambda r: (r[0]["dynamic_pressure"], r[0]["speed"]))
-    modes = [phi for _, phi in flutter]
-    flutter = [pt for pt, _ in flutter]
+    return [pt for pt, _ in flutter], [phi for _, phi in flutter]
+
+
+def _ss_crossing(ss, fine, tracks, i, j, name, rigid):
+    """Track ``j``'s crossing between ``fine[i]`` and ``fine[i + 1]``, refined by a root
+    solve on the real part of the eigenvalue nearest the track (linear interpolation,
+    with a warning, where that fails): the flutter point and its eigenvector."""
+    data = ss.data
+    n_s = data.n_s
+    a, bb = tracks[i, j], tracks[i + 1, j]
+
+    def re_at(x):
+        ev = ss.eig(x)
+        t = (x - fine[i]) / (fine[i + 1] - fine[i])
+        guess = tracks[i, j] + t * (tracks[i + 1, j] - tracks[i, j])
+        return ev[np.argmin(np.abs(ev - guess))]
+
+    try:
+        xf = brentq(lambda x: re_at(x).real, fine[i], fine[i + 1], xtol=1e-12 * fine[i + 1])
+    except ValueError:
+        xf = fine[i] - a.real * (fine[i + 1] - fine[i]) / (bb.real - a.real)
+        warnings.warn(  # stacklevel: the caller of statespace_flutter
+            f"state space: the flutter point of branch {j} ({name}) could not "
+            f"be refined by a root solve; linear interpolation used",
+            RuntimeWarning, stacklevel=4)
+    lam = re_at(xf)
+    fc = ss.cond(xf)
+    ev, vv = ss.eig(xf, vectors=True)
+    c = int(np.argmin(np.abs(ev - lam)))
+    mech, share = _mechanism(name, vv[:n_s, c], ss.structure.M, data, rigid)
+    pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, name, mech, share)
+    return pt, vv[:n_s, c]
+
+
+def _ss_divergence(ss, fine):
+    """Real roots crossing zero upwards along ``fine`` (``"free"`` with rigid-body modes,
+    else ``"static"``)."""
+    kind = "free" if ss.data.rigid_modes else "static"
     div = []
-    for xd in _zero_crossings(n_unstable_real, fine):
-        fc = cond(xd)
-        div.append(DivergencePoint(speed=float(fc.V), dynamic_pressure=float(fc.q),
-                                   kind="free" if data.rigid_modes else "static"))
-    absr = np.abs(tracks) + 1e-300
-    damping = tracks.real / absr
-    sel = where
-    return FlutterResult(method="statespace", velocities=vel[sel], dynamic_pressures=qv[sel],
-                         damping=damping[sel], frequency=np.abs(tracks[sel].imag),
-                         roots=tracks[sel], flutter=flutter, divergence=div, units=units,
-                         b=data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
-                         unstable_at_start=unstable,
-                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)),
-                         flutter_modes=modes)
+    for xd in _zero_crossings(ss.n_unstable_real, fine):
+        fc = ss.cond(xd)
+        div.append(DivergencePoint(speed=float(fc.V), dynamic_pressure=float(fc.q), kind=kind))
+    return div
 
 
 def compare_flutter(model, baseline) -> FlutterError:
