@@ -157,12 +157,16 @@ def divergence(data: AeroData, structure: Structure, rho: float, *,
 class FlutterCrossing(Record):
     """One flutter point: a branch whose damping crosses zero upwards.
 
-    Attributes
+    Parameters
     ----------
-    speed, dynamic_pressure : float
-        Flutter speed and ``q = rho V^2 / 2`` (the data's units).
-    frequency_rad_s, frequency_hz : float
-        Frequency of the crossing.
+    speed : float
+        Flutter speed (the data's units).
+    dynamic_pressure : float
+        ``q = rho V^2 / 2`` at the flutter point (the data's units).
+    frequency_rad_s : float
+        Frequency of the crossing, rad/s.
+    frequency_hz : float
+        The same in Hz.
     k : float
         Reduced frequency ``omega b / V``.
     branch : int
@@ -189,8 +193,19 @@ class FlutterCrossing(Record):
 
 @dataclass(frozen=True)
 class DivergencePoint(Record):
-    """A real root crossing zero: ``speed``, ``dynamic_pressure`` and ``kind``
-    (``"static"``, ``"free"`` in the sweep, or ``"restrained"`` rigid-body modes)."""
+    """A real root crossing zero (divergence; see the module docstring).
+
+    Parameters
+    ----------
+    speed : float
+        Divergence speed (the data's units).
+    dynamic_pressure : float
+        ``q = rho V^2 / 2`` there (the data's units).
+    kind : str
+        ``"static"`` (no rigid-body modes), ``"free"`` (a real root of the free aircraft
+        crossing zero in the sweep) or ``"restrained"`` (static divergence with the
+        rigid-body modes held).
+    """
 
     speed: float
     dynamic_pressure: float
@@ -200,7 +215,17 @@ class DivergencePoint(Record):
 @dataclass(frozen=True)
 class FlutterError(Record):
     """Percentage errors of a model's flutter point against a baseline,
-    ``100 (model - baseline) / baseline`` (None without both points)."""
+    ``100 (model - baseline) / baseline`` (:func:`compare_flutter`).
+
+    Parameters
+    ----------
+    dynamic_pressure_pct : float or None
+        Error of the flutter dynamic pressure, percent; None without both points.
+    speed_pct : float or None
+        Error of the flutter speed, percent; None without both points.
+    frequency_pct : float or None
+        Error of the flutter frequency, percent; None without both points.
+    """
 
     dynamic_pressure_pct: float | None
     speed_pct: float | None
@@ -211,29 +236,34 @@ class FlutterError(Record):
 class FlutterResult:
     """Damping and frequency of every branch over the sweep, and the crossings.
 
-    Attributes
+    Parameters
     ----------
     method : str
         ``"pk"`` or ``"statespace"``.
     velocities : ndarray, shape (n_v,)
+        Airspeed at each requested point of the sweep.
     dynamic_pressures : ndarray, shape (n_v,)
+        ``q = rho V^2 / 2`` at each requested point.
     damping : ndarray, shape (n_v, n_branch)
-        p-k: ``g = 2 Re p / Im p``; state space: ``Re lambda / |lambda|`` (damping ratio
-        with sign reversed: positive is unstable). Real roots: ``+-inf`` by the sign of
-        the real part, 0 when neutral.
+        p-k: ``g = 2 Re p / Im p``, for real roots ``+-inf`` by the sign of the real
+        part, 0 when neutral; state space: ``Re lambda / |lambda|`` (damping ratio with
+        sign reversed: positive is unstable).
     frequency : ndarray, shape (n_v, n_branch)
-        rad/s.
+        ``|Im|`` of the roots (rad/s).
     roots : ndarray, shape (n_v, n_branch), complex
         p-k roots or state-space eigenvalues (upper half plane and real axis).
     flutter : list of FlutterCrossing
         ``speed, dynamic_pressure, frequency_rad_s, frequency_hz, k, branch,
-        branch_name, mechanism, rigid_share`` sorted by speed; p-k branch j starts from the j-th
-        in-vacuo mode by frequency, a state-space branch is the j-th root of the first
-        point ordered by frequency.
+        branch_name, mechanism, rigid_share`` sorted by speed (a constant-speed sweep:
+        by dynamic pressure); p-k branch j starts from the j-th in-vacuo mode (rigid-body
+        modes first, then by frequency), a state-space branch is the j-th root of the
+        first point ordered by frequency.
     divergence : list of DivergencePoint
         ``speed, dynamic_pressure, kind`` sorted by speed (see the module docstring).
     units : str
+        Unit system of the data, for reports.
     b : float
+        Reference length of the reduced frequency (the table's ``b``).
     branch_names : tuple of str
         Name of each branch: the mode it starts from, or for rigid-body branches the
         flight-dynamics root (``"short period"``, ``"Dutch roll"``, ``"roll
@@ -242,8 +272,8 @@ class FlutterResult:
     neutral_tol : float
         Relative tolerance of neutral stability used.
     unstable_at_start : list of dict
-        State space: roots unstable at the first point, with ``root``, ``kind`` and
-        ``cause`` (a diagnosis and what to do).
+        State space: roots unstable at the first point, with ``root``, ``branch``,
+        ``kind`` and ``cause`` (a diagnosis and what to do).
     rigid_branches : tuple of int
         The branches that start from rigid-body modes.
     flutter_modes : list of ndarray
@@ -585,13 +615,17 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float | None = None, v
     data : AeroData
         Only the structural block ``Q_ss`` is used.
     structure : Structure
+        Generalized mass, damping and stiffness ``M``, ``B``, ``K`` (n_s, n_s) of the
+        table's structural modes.
     rho : float
+        Air density (units of the data).
     velocities : array_like
         Increasing airspeeds; the first must be stable. Any spacing: the branches are
         continued with internal steps of at most ``max_step``.
     sweep : SpeedSweep, optional
         The density and speeds as one value, instead of ``rho`` and ``velocities``.
     interpolation : {"cubic", "linear"}
+        Interpolation of ``Q`` between the tabulated k (module docstring).
     units : str
         Unit system, for reports.
     neutral_tol : float
@@ -602,12 +636,18 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float | None = None, v
     Returns
     -------
     FlutterResult
+        ``roots`` are the p-k roots of the branches at ``velocities``; ``damping`` is
+        ``g``; ``divergence`` the lowest static divergence (with rigid-body modes: the
+        free divergences in the sweep and the lowest restrained one).
 
     Raises
     ------
     ValueError
         Missing structure or rho, mismatched sizes, a mass matrix that is not positive
-        definite, a first speed that is already unstable.
+        definite, a first speed that is already unstable; ``sweep`` given with ``rho``
+        or ``velocities``.
+    TypeError
+        ``sweep`` is not a :class:`~msopt.flight.SpeedSweep`.
     """
     rho, velocities = _sweep(rho, velocities, sweep)
     v = _check_inputs(data, structure, rho, velocities)
@@ -790,16 +830,26 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     Parameters
     ----------
     fit : FitResult
+        The fitted model; its table ``fit.data`` gives ``b``, the k range and the
+        rigid-body modes.
     structure : Structure
-    rho, velocities : float, array_like
-        Constant-density sweep.
-    V, dynamic_pressures : float, array_like
-        Constant-speed sweep.
+        Generalized mass, damping and stiffness ``M``, ``B``, ``K`` (n_s, n_s) of the
+        table's structural modes.
+    rho : float, optional
+        Air density of a constant-density sweep (units of the data).
+    velocities : array_like, optional
+        Increasing airspeeds of a constant-density sweep.
+    V : float, optional
+        Airspeed of a constant-speed sweep.
+    dynamic_pressures : array_like, optional
+        Increasing dynamic pressures of a constant-speed sweep.
     sweep : SpeedSweep, optional
         The constant-density sweep as one value, instead of ``rho`` and ``velocities``.
     units : str
+        Unit system, for reports.
     callback : callable, optional
-        Called as ``callback(i, n_points)`` after each requested point of the sweep.
+        Called as ``callback(i, n_points)`` as the sweep reaches its requested point
+        ``i`` (``i = 2, ..., n_points``).
     neutral_tol : float
         Relative tolerance of neutral stability (module docstring).
     max_step : float
@@ -819,6 +869,8 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     ValueError
         Bad inputs; an oscillatory root inside the table's k range unstable at the
         first point (flutter below the sweep: start it lower).
+    TypeError
+        ``sweep`` is not a :class:`~msopt.flight.SpeedSweep`.
     """
     xs, cond = _ss_conditions(fit.data, structure, rho, velocities, V, dynamic_pressures,
                               sweep, max_step)
