@@ -14,7 +14,8 @@ other choice), beyond the highest tabulated k a straight line through the last t
 points, and ``Q_I(k)/k`` at ``k -> 0`` is the spline's slope at the first point. On the
 rigid-body columns of a free-free model the limits at k -> 0 are the kinematically
 consistent ones of :func:`msopt.rigid.rigid_kinematics` (a k = 0 point is added when
-the table has none), so the flight-dynamics zero roots stay at zero.
+the table has none), so the flight-dynamics zero roots stay at zero
+(:class:`msopt.interp.QInterpolator`).
 
 Branches. Each branch starts from an in-vacuo mode (by frequency, rigid-body modes
 first) and is followed by continuation in V, with internal steps of at most
@@ -59,7 +60,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline, interp1d
 from scipy.linalg import eig, eigh
 from scipy.optimize import brentq, linear_sum_assignment
 
@@ -68,6 +68,7 @@ from .aero import AeroData, Structure
 from .ase import ase_model, check_positive_definite
 from .fit.result import FitResult, slope_at_zero
 from .flight import FlightCondition, SpeedSweep
+from .interp import QInterpolator
 from .rigid import ANTISYMMETRIC_MOTIONS, SYMMETRIC_MOTIONS, motion_of, rigid_kinematics
 
 __all__ = [
@@ -86,89 +87,6 @@ MAX_STEP = 0.04
 BFF_PARTICIPATION = 0.5
 """Rigid-body share of a flutter eigenvector (mass-weighted) from which on an elastic
 branch's flutter is called body-freedom flutter (a rigid-body branch's always is)."""
-
-
-class QInterpolator:
-    """``Q_ss(ik)`` between the tabulated k (structural block).
-
-    Parameters
-    ----------
-    data : AeroData
-    kind : {"cubic", "linear"}
-    rigid_body : bool
-        Use the kinematically consistent limits at k -> 0 on the rigid-body columns
-        (module docstring; default True).
-    """
-
-    def __init__(self, data: AeroData, kind: str = "cubic", *, rigid_body: bool = True):
-        if kind not in ("cubic", "linear"):
-            raise ValueError(f"interpolation must be 'cubic' or 'linear', got {kind!r}")
-        n = data.n_s
-        Q = np.asarray(data.Q)[:, :n, :n]
-        self.k = np.asarray(data.k)
-        self.kmax = float(self.k[-1])
-        self.kind = kind
-        self._re, self._im, self._dim0 = self._splines(self.k, Q.real, Q.imag, None)
-        self.rigid = tuple(data.rigid_modes) if rigid_body else ()
-        if self.rigid:
-            kin = rigid_kinematics(data)
-            R = list(self.rigid)
-            Q0t, St = kin.Q0[:n], kin.slope[:n]
-            re, im = Q[:, :, R].real.copy(), Q[:, :, R].imag.copy()
-            if self.k[0] == 0.0:
-                kr = self.k
-                re[0], im[0] = Q0t, 0.0
-            else:
-                kr = np.r_[0.0, self.k]
-                re = np.concatenate([Q0t[None], re])
-                im = np.concatenate([np.zeros_like(Q0t)[None], im])
-            self._rig = self._splines(kr, re, im, St)
-            self._dim0 = np.array(self._dim0)
-            self._dim0[:, R] = St
-        self.Q0_real = self._eval(0.0)[0]
-        # beyond the table: straight lines through the last two points (a cubic's end
-        # polynomial runs away); p-k branches of high modes at low speed reach there
-        k1, k2 = self.k[-2], self.k[-1]
-        self._end = (Q[-1], (Q[-1] - Q[-2]) / (k2 - k1))
-
-    def _splines(self, k, re, im, slope0):
-        if self.kind == "cubic" and k.size >= 3:
-            if slope0 is None:
-                sr = CubicSpline(k, re, axis=0, bc_type="not-a-knot")
-                si = CubicSpline(k, im, axis=0, bc_type="not-a-knot")
-                d0 = si(k[0], 1)
-            else:  # rigid-body columns: Re even (zero slope), Im with the slope at 0
-                sr = CubicSpline(k, re, axis=0, bc_type=((1, np.zeros_like(re[0])), "not-a-knot"))
-                si = CubicSpline(k, im, axis=0, bc_type=((1, slope0), "not-a-knot"))
-                d0 = slope0
-        else:
-            sr = interp1d(k, re, axis=0, fill_value="extrapolate")
-            si = interp1d(k, im, axis=0, fill_value="extrapolate")
-            d0 = (im[1] - im[0]) / (k[1] - k[0]) if slope0 is None else slope0
-        return sr, si, d0
-
-    def _eval(self, k):
-        if k > self.kmax:
-            q2, slope = self._end
-            Q = q2 + (k - self.kmax) * slope
-            return Q.real, Q.imag
-        re, im = np.array(self._re(k)), np.array(self._im(k))
-        if self.rigid:
-            R = list(self.rigid)
-            re[:, R], im[:, R] = self._rig[0](k), self._rig[1](k)
-        return re, im
-
-    def __call__(self, k: float) -> np.ndarray:
-        """``Q_ss(ik)``, complex (n_s, n_s)."""
-        re, im = self._eval(k)
-        return re + 1j * im
-
-    def real_and_damping(self, k: float):
-        """``Q_R(k)`` and ``Q_I(k) / k`` (the slope of ``Q_I`` at ``k = 0``)."""
-        QR, QI = self._eval(k)
-        if k <= max(1e-9 * self.kmax, 0.0 if self.rigid else self.k[0]):
-            return QR, np.asarray(self._dim0)
-        return QR, QI / k
 
 
 def _restrained(data: AeroData, structure: Structure):
@@ -197,7 +115,7 @@ def divergence(data: AeroData, structure: Structure, rho: float, *,
     data : AeroData
         The table; ``Q_R(0)`` is the real part of its structural block (n_s, n_s) at
         k = 0, interpolated (extrapolated when the table has no k = 0 point) as in
-        :class:`QInterpolator`.
+        :class:`msopt.interp.QInterpolator`.
     structure : Structure
         Its stiffness ``K`` (n_s, n_s); with rigid-body modes ``M``, ``K`` and ``B``
         are restricted to the elastic modes.
@@ -239,12 +157,16 @@ def divergence(data: AeroData, structure: Structure, rho: float, *,
 class FlutterCrossing(Record):
     """One flutter point: a branch whose damping crosses zero upwards.
 
-    Attributes
+    Parameters
     ----------
-    speed, dynamic_pressure : float
-        Flutter speed and ``q = rho V^2 / 2`` (the data's units).
-    frequency_rad_s, frequency_hz : float
-        Frequency of the crossing.
+    speed : float
+        Flutter speed (the data's units).
+    dynamic_pressure : float
+        ``q = rho V^2 / 2`` at the flutter point (the data's units).
+    frequency_rad_s : float
+        Frequency of the crossing, rad/s.
+    frequency_hz : float
+        The same in Hz.
     k : float
         Reduced frequency ``omega b / V``.
     branch : int
@@ -271,8 +193,19 @@ class FlutterCrossing(Record):
 
 @dataclass(frozen=True)
 class DivergencePoint(Record):
-    """A real root crossing zero: ``speed``, ``dynamic_pressure`` and ``kind``
-    (``"static"``, ``"free"`` in the sweep, or ``"restrained"`` rigid-body modes)."""
+    """A real root crossing zero (divergence; see the module docstring).
+
+    Parameters
+    ----------
+    speed : float
+        Divergence speed (the data's units).
+    dynamic_pressure : float
+        ``q = rho V^2 / 2`` there (the data's units).
+    kind : str
+        ``"static"`` (no rigid-body modes), ``"free"`` (a real root of the free aircraft
+        crossing zero in the sweep) or ``"restrained"`` (static divergence with the
+        rigid-body modes held).
+    """
 
     speed: float
     dynamic_pressure: float
@@ -282,7 +215,17 @@ class DivergencePoint(Record):
 @dataclass(frozen=True)
 class FlutterError(Record):
     """Percentage errors of a model's flutter point against a baseline,
-    ``100 (model - baseline) / baseline`` (None without both points)."""
+    ``100 (model - baseline) / baseline`` (:func:`compare_flutter`).
+
+    Parameters
+    ----------
+    dynamic_pressure_pct : float or None
+        Error of the flutter dynamic pressure, percent; None without both points.
+    speed_pct : float or None
+        Error of the flutter speed, percent; None without both points.
+    frequency_pct : float or None
+        Error of the flutter frequency, percent; None without both points.
+    """
 
     dynamic_pressure_pct: float | None
     speed_pct: float | None
@@ -293,29 +236,34 @@ class FlutterError(Record):
 class FlutterResult:
     """Damping and frequency of every branch over the sweep, and the crossings.
 
-    Attributes
+    Parameters
     ----------
     method : str
         ``"pk"`` or ``"statespace"``.
     velocities : ndarray, shape (n_v,)
+        Airspeed at each requested point of the sweep.
     dynamic_pressures : ndarray, shape (n_v,)
+        ``q = rho V^2 / 2`` at each requested point.
     damping : ndarray, shape (n_v, n_branch)
-        p-k: ``g = 2 Re p / Im p``; state space: ``Re lambda / |lambda|`` (damping ratio
-        with sign reversed: positive is unstable). Real roots: ``+-inf`` by the sign of
-        the real part, 0 when neutral.
+        p-k: ``g = 2 Re p / Im p``, for real roots ``+-inf`` by the sign of the real
+        part, 0 when neutral; state space: ``Re lambda / |lambda|`` (damping ratio with
+        sign reversed: positive is unstable).
     frequency : ndarray, shape (n_v, n_branch)
-        rad/s.
+        ``|Im|`` of the roots (rad/s).
     roots : ndarray, shape (n_v, n_branch), complex
         p-k roots or state-space eigenvalues (upper half plane and real axis).
     flutter : list of FlutterCrossing
         ``speed, dynamic_pressure, frequency_rad_s, frequency_hz, k, branch,
-        branch_name, mechanism, rigid_share`` sorted by speed; p-k branch j starts from the j-th
-        in-vacuo mode by frequency, a state-space branch is the j-th root of the first
-        point ordered by frequency.
+        branch_name, mechanism, rigid_share`` sorted by speed (a constant-speed sweep:
+        by dynamic pressure); p-k branch j starts from the j-th in-vacuo mode (rigid-body
+        modes first, then by frequency), a state-space branch is the j-th root of the
+        first point ordered by frequency.
     divergence : list of DivergencePoint
         ``speed, dynamic_pressure, kind`` sorted by speed (see the module docstring).
     units : str
+        Unit system of the data, for reports.
     b : float
+        Reference length of the reduced frequency (the table's ``b``).
     branch_names : tuple of str
         Name of each branch: the mode it starts from, or for rigid-body branches the
         flight-dynamics root (``"short period"``, ``"Dutch roll"``, ``"roll
@@ -324,8 +272,8 @@ class FlutterResult:
     neutral_tol : float
         Relative tolerance of neutral stability used.
     unstable_at_start : list of dict
-        State space: roots unstable at the first point, with ``root``, ``kind`` and
-        ``cause`` (a diagnosis and what to do).
+        State space: roots unstable at the first point, with ``root``, ``branch``,
+        ``kind`` and ``cause`` (a diagnosis and what to do).
     rigid_branches : tuple of int
         The branches that start from rigid-body modes.
     flutter_modes : list of ndarray
@@ -424,6 +372,44 @@ def _mac_matrix(Phi, Psi, M):
     return num / (na[:, None] * nc[None, :] + 1e-300)
 
 
+def _omega_low(omega0: np.ndarray) -> float:
+    """Frequency scale of the branch cost: a tenth of the lowest elastic in-vacuo
+    frequency ``omega0`` (rad/s), 1 without elastic modes."""
+    el = omega0[omega0 > 0]
+    return 0.1 * float(el.min()) if el.size else 1.0
+
+
+def _pk_matrix(Minv, B, K, q, b, V, QR, QIk):
+    """First-order matrix (2n, 2n) of ``M p^2 + (B - q b / V QIk) p + K - q QR`` (the
+    p-k eigenproblem of the module docstring; at k = 0 the quasi-steady one)."""
+    n = K.shape[0]
+    Bt = B - q * b / V * QIk
+    Kt = K - q * QR
+    return np.block([[np.zeros((n, n)), np.eye(n)],
+                     [-Minv @ Kt, -Minv @ Bt]])
+
+
+def _upper_half(lam, vec, n, omega_low):
+    """Eigenvalues in the closed upper half plane and the first ``n`` rows (the
+    structural part) of their eigenvectors."""
+    keep = lam.imag >= -1e-12 * (np.abs(lam) + omega_low)
+    return lam[keep], vec[:n, keep]
+
+
+def _branch_cost(lam, vec, p_ref, phi_ref, M, omega_low, zero_tol=None):
+    """Cost (n_branch, n_cand) of giving candidate root ``lam[c]`` (structural eigenvector
+    ``vec[:, c]``) to the branch with reference ``p_ref[r]``, ``phi_ref[:, r]``: minus the
+    mass-weighted MAC plus a small distance term; with ``zero_tol`` a penalty of 1 on
+    the roots with ``|lam| <= zero_tol`` (the neutral zero roots). The branches are
+    assigned jointly by a linear assignment on it."""
+    mac = _mac_matrix(phi_ref, vec, M)
+    dist = np.abs(lam[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + omega_low)
+    cost = -mac + 0.1 * np.minimum(dist, 10.0)
+    if zero_tol is not None:
+        cost = cost + 1.0 * (np.abs(lam) <= zero_tol)[None, :]
+    return cost
+
+
 def _modes(structure: Structure, rigid: tuple):
     """In-vacuo frequencies and mode shapes, rigid-body coordinates first (as unit
     coordinate vectors, mass-orthonormalized), then the elastic modes by frequency."""
@@ -480,8 +466,7 @@ class _PK:
         self.n = structure.n_s
         self.data = data
         self.omega0, self.modes = _modes(structure, data.rigid_modes)
-        el = self.omega0[self.omega0 > 0]
-        self.omega_low = 0.1 * float(el.min()) if el.size else 1.0
+        self.omega_low = _omega_low(self.omega0)
         self.omega_max = float(self.omega0.max()) if self.omega0.size else 1.0
         self.neutral_tol = neutral_tol
 
@@ -490,31 +475,24 @@ class _PK:
         return self.neutral_tol * max(self.omega_max, V / self.b)
 
     def matrix(self, V, k):
+        """First-order p-k matrix at speed V and reduced frequency k."""
         q = 0.5 * self.rho * V**2
         QR, QIk = self.Qi.real_and_damping(k)
-        n = self.n
-        Bt = self.B - q * self.b / V * QIk
-        Kt = self.K - q * QR
-        return np.block([[np.zeros((n, n)), np.eye(n)],
-                         [-self.Minv @ Kt, -self.Minv @ Bt]])
+        return _pk_matrix(self.Minv, self.B, self.K, q, self.b, V, QR, QIk)
 
     def candidates(self, V, k):
         """Eigenvalues in the closed upper half plane (real ones once) and their
         structural eigenvectors."""
         lam, vec = np.linalg.eig(self.matrix(V, k))
-        keep = lam.imag >= -1e-12 * (np.abs(lam) + self.omega_low)
-        lam, vec = lam[keep], vec[: self.n, keep]
+        lam, vec = _upper_half(lam, vec, self.n, self.omega_low)
         lam = np.where(np.abs(lam.imag) <= 1e-12 * (np.abs(lam) + self.omega_low),
                        lam.real + 0j, lam)
         return lam, vec
 
     def assign(self, lam, vec, p_ref, phi_ref, V, penalty=False):
         """Joint assignment of candidates to all branches: column index per branch."""
-        mac = _mac_matrix(phi_ref, vec, self.M)
-        dist = np.abs(lam[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + self.omega_low)
-        cost = -mac + 0.1 * np.minimum(dist, 10.0)
-        if penalty:
-            cost = cost + 1.0 * (np.abs(lam) <= self.tol(V))[None, :]
+        cost = _branch_cost(lam, vec, p_ref, phi_ref, self.M, self.omega_low,
+                            self.tol(V) if penalty else None)
         rows, cols = linear_sum_assignment(cost)
         out = np.empty(p_ref.size, dtype=int)
         out[rows] = cols
@@ -637,13 +615,17 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float | None = None, v
     data : AeroData
         Only the structural block ``Q_ss`` is used.
     structure : Structure
+        Generalized mass, damping and stiffness ``M``, ``B``, ``K`` (n_s, n_s) of the
+        table's structural modes.
     rho : float
+        Air density (units of the data).
     velocities : array_like
         Increasing airspeeds; the first must be stable. Any spacing: the branches are
         continued with internal steps of at most ``max_step``.
     sweep : SpeedSweep, optional
         The density and speeds as one value, instead of ``rho`` and ``velocities``.
     interpolation : {"cubic", "linear"}
+        Interpolation of ``Q`` between the tabulated k (module docstring).
     units : str
         Unit system, for reports.
     neutral_tol : float
@@ -654,94 +636,145 @@ def pk_flutter(data: AeroData, structure: Structure, rho: float | None = None, v
     Returns
     -------
     FlutterResult
+        ``roots`` are the p-k roots of the branches at ``velocities``; ``damping`` is
+        ``g``; ``divergence`` the lowest static divergence (with rigid-body modes: the
+        free divergences in the sweep and the lowest restrained one).
 
     Raises
     ------
     ValueError
         Missing structure or rho, mismatched sizes, a mass matrix that is not positive
-        definite, a first speed that is already unstable.
+        definite, a first speed that is already unstable; ``sweep`` given with ``rho``
+        or ``velocities``.
+    TypeError
+        ``sweep`` is not a :class:`~msopt.flight.SpeedSweep`.
     """
     rho, velocities = _sweep(rho, velocities, sweep)
     v = _check_inputs(data, structure, rho, velocities)
     rho = float(rho)
-    if not 0 < max_step <= 0.5:
-        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+    _check_max_step(max_step)
     pk = _PK(data, structure, rho, interpolation, neutral_tol)
-    n = structure.n_s
-    R = list(data.rigid_modes)
     fine, where = _fine_grid(v, max_step)
-    p_ref = 1j * pk.omega0.astype(complex)
-    phi_ref = pk.modes.astype(complex)
-    n_fine = fine.size
-    roots = np.zeros((n_fine, n), dtype=complex)
-    vecs = np.zeros((n_fine, n, n), dtype=complex)
-    unconverged = 0
-    for iv, V in enumerate(fine):
-        p, phi, bad = pk.step(V, p_ref, phi_ref, penalty=(iv == 0 and bool(R)))
-        unconverged += bad
-        roots[iv], vecs[iv] = p, phi
-        p_ref, phi_ref = p, phi
-    if unconverged:  # heavily damped branches whose k iteration has no fixed point
-        log.info("p-k: %d branch solutions reached the iteration cap", unconverged)
+    roots, vecs = _pk_branches(pk, fine)
     tols = np.array([pk.tol(V) for V in fine])
     g = _damping(roots, tols[:, None])
-    names = []
-    for j in range(n):
-        if j < len(R):
-            names.append(_rigid_root_name(roots[0, j], vecs[0, :, j], pk.M, data, tols[0],
-                                          R[j]))
-        else:
-            e = np.abs(pk.modes[:, j])
-            names.append(data.col_labels[int(np.argmax(e))])
-    unstable = (roots[0].real > tols[0]) & (g[0] > 0)
-    if unstable.any():
-        j = int(np.argmax(np.where(unstable, roots[0].real, -np.inf)))
-        raise ValueError(
-            f"the first speed V = {v[0]:g} is already unstable (branch {j} "
-            f"{names[j]!r}, root {roots[0, j]:.4g}, g = {g[0, j]:.3g}); start the velocity "
-            f"range lower"
-        )
-    flutter = []
-    for j in range(n):
-        osc = roots[:, j].imag > tols
-        for iv in range(n_fine - 1):
-            if not (osc[iv] and osc[iv + 1] and roots[iv, j].real <= 0 < roots[iv + 1, j].real):
-                continue
-            pr, fr = roots[iv], vecs[iv]
-
-            def re_at(V, j=j, pr=pr, fr=fr):
-                return pk.solve_branch(j, V, pr, fr)[0].real
-
-            a, b = fine[iv], fine[iv + 1]
-            try:
-                Vf = brentq(re_at, a, b, xtol=1e-10 * b)
-            except ValueError:
-                Vf = a - roots[iv, j].real * (b - a) / (roots[iv + 1, j].real - roots[iv, j].real)
-                warnings.warn(
-                    f"p-k: the flutter point of branch {j} ({names[j]}) between V = {a:g} and "
-                    f"{b:g} could not be refined by a root solve; linear interpolation used",
-                    RuntimeWarning, stacklevel=2)
-            pf, phif, _ = pk.solve_branch(j, Vf, pr, fr)
-            mech, share = _mechanism(names[j], phif, pk.M, data, j < len(R))
-            pt = _point(Vf, 0.5 * rho * Vf**2, pf.imag, data.b, j, names[j], mech, share)
-            flutter.append((pt, phif))
-    flutter.sort(key=lambda r: r[0]["speed"])
-    modes = [phi for _, phi in flutter]
-    flutter = [pt for pt, _ in flutter]
-    if R:
-        div = [DivergencePoint(speed=float(Vd), dynamic_pressure=0.5 * rho * Vd**2,
-                               kind="free")
-               for Vd in _zero_crossings(pk.n_unstable_real, fine)]
-        div += divergence(data, structure, rho, interpolation=interpolation)[:1]
-        div.sort(key=lambda r: r.speed)
-    else:
-        div = divergence(data, structure, rho, interpolation=interpolation)[:1]
+    names = _pk_branch_names(pk, roots[0], vecs[0], tols[0])
+    _check_pk_start(v[0], roots[0], g[0], tols[0], names)
+    flutter, modes = _pk_flutter_points(pk, fine, roots, vecs, tols, names)
+    div = _pk_divergence(pk, structure, fine, interpolation)
     sel = where
     return FlutterResult(method="pk", velocities=v, dynamic_pressures=0.5 * rho * v**2,
                          damping=g[sel], frequency=roots[sel].imag, roots=roots[sel],
                          flutter=flutter, divergence=div, units=units, b=data.b,
                          branch_names=tuple(names), neutral_tol=neutral_tol,
-                         rigid_branches=tuple(range(len(R))), flutter_modes=modes)
+                         rigid_branches=tuple(range(len(data.rigid_modes))),
+                         flutter_modes=modes)
+
+
+def _check_max_step(max_step):
+    """ValueError for a continuation step outside (0, 0.5]."""
+    if not 0 < max_step <= 0.5:
+        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+
+
+def _pk_branches(pk, fine):
+    """Every branch continued over the speeds ``fine`` from the in-vacuo modes: the roots
+    (n_fine, n) and structural eigenvectors (n_fine, n, n)."""
+    n = pk.n
+    rigid = bool(pk.data.rigid_modes)
+    p_ref = 1j * pk.omega0.astype(complex)
+    phi_ref = pk.modes.astype(complex)
+    roots = np.zeros((fine.size, n), dtype=complex)
+    vecs = np.zeros((fine.size, n, n), dtype=complex)
+    unconverged = 0
+    for iv, V in enumerate(fine):
+        p, phi, bad = pk.step(V, p_ref, phi_ref, penalty=(iv == 0 and rigid))
+        unconverged += bad
+        roots[iv], vecs[iv] = p, phi
+        p_ref, phi_ref = p, phi
+    if unconverged:  # heavily damped branches whose k iteration has no fixed point
+        log.info("p-k: %d branch solutions reached the iteration cap", unconverged)
+    return roots, vecs
+
+
+def _pk_branch_names(pk, p0, phi0, tol0):
+    """Branch names from the first speed's roots ``p0`` and eigenvectors ``phi0``: the
+    flight-dynamics root of a rigid-body branch, else the largest coordinate of its
+    in-vacuo mode."""
+    data = pk.data
+    R = list(data.rigid_modes)
+    names = []
+    for j in range(pk.n):
+        if j < len(R):
+            names.append(_rigid_root_name(p0[j], phi0[:, j], pk.M, data, tol0, R[j]))
+        else:
+            e = np.abs(pk.modes[:, j])
+            names.append(data.col_labels[int(np.argmax(e))])
+    return names
+
+
+def _check_pk_start(V0, p0, g0, tol0, names):
+    """ValueError when a branch is unstable at the first speed ``V0``."""
+    unstable = (p0.real > tol0) & (g0 > 0)
+    if unstable.any():
+        j = int(np.argmax(np.where(unstable, p0.real, -np.inf)))
+        raise ValueError(
+            f"the first speed V = {V0:g} is already unstable (branch {j} "
+            f"{names[j]!r}, root {p0[j]:.4g}, g = {g0[j]:.3g}); start the velocity "
+            f"range lower"
+        )
+
+
+def _pk_flutter_points(pk, fine, roots, vecs, tols, names):
+    """Flutter points (sorted by speed) and their eigenvectors: every oscillatory branch
+    whose real part crosses zero upwards between two speeds of ``fine``."""
+    flutter = []
+    for j in range(pk.n):
+        osc = roots[:, j].imag > tols
+        for iv in range(fine.size - 1):
+            if not (osc[iv] and osc[iv + 1] and roots[iv, j].real <= 0 < roots[iv + 1, j].real):
+                continue
+            flutter.append(_pk_crossing(pk, fine, roots, vecs, iv, j, names[j]))
+    flutter.sort(key=lambda r: r[0]["speed"])
+    return [pt for pt, _ in flutter], [phi for _, phi in flutter]
+
+
+def _pk_crossing(pk, fine, roots, vecs, iv, j, name):
+    """Branch ``j``'s crossing between ``fine[iv]`` and ``fine[iv + 1]``, refined by a root
+    solve on ``Re p(V)`` (linear interpolation, with a warning, where that fails): the
+    flutter point and its eigenvector."""
+    data = pk.data
+    pr, fr = roots[iv], vecs[iv]
+
+    def re_at(V):
+        return pk.solve_branch(j, V, pr, fr)[0].real
+
+    a, b = fine[iv], fine[iv + 1]
+    try:
+        Vf = brentq(re_at, a, b, xtol=1e-10 * b)
+    except ValueError:
+        Vf = a - roots[iv, j].real * (b - a) / (roots[iv + 1, j].real - roots[iv, j].real)
+        warnings.warn(  # stacklevel: the caller of pk_flutter
+            f"p-k: the flutter point of branch {j} ({name}) between V = {a:g} and "
+            f"{b:g} could not be refined by a root solve; linear interpolation used",
+            RuntimeWarning, stacklevel=4)
+    pf, phif, _ = pk.solve_branch(j, Vf, pr, fr)
+    mech, share = _mechanism(name, phif, pk.M, data, j < len(data.rigid_modes))
+    pt = _point(Vf, 0.5 * pk.rho * Vf**2, pf.imag, data.b, j, name, mech, share)
+    return pt, phif
+
+
+def _pk_divergence(pk, structure, fine, interpolation):
+    """The p-k sweep's divergence, sorted by speed: with rigid-body modes every free one
+    in the sweep and the lowest restrained one, else the lowest static one."""
+    data, rho = pk.data, pk.rho
+    if not data.rigid_modes:
+        return divergence(data, structure, rho, interpolation=interpolation)[:1]
+    div = [DivergencePoint(speed=float(Vd), dynamic_pressure=0.5 * rho * Vd**2, kind="free")
+           for Vd in _zero_crossings(pk.n_unstable_real, fine)]
+    div += divergence(data, structure, rho, interpolation=interpolation)[:1]
+    div.sort(key=lambda r: r.speed)
+    return div
 
 
 def _diagnose(lam, vec, fit, structure, fc, tol):
@@ -797,16 +830,26 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     Parameters
     ----------
     fit : FitResult
+        The fitted model; its table ``fit.data`` gives ``b``, the k range and the
+        rigid-body modes.
     structure : Structure
-    rho, velocities : float, array_like
-        Constant-density sweep.
-    V, dynamic_pressures : float, array_like
-        Constant-speed sweep.
+        Generalized mass, damping and stiffness ``M``, ``B``, ``K`` (n_s, n_s) of the
+        table's structural modes.
+    rho : float, optional
+        Air density of a constant-density sweep (units of the data).
+    velocities : array_like, optional
+        Increasing airspeeds of a constant-density sweep.
+    V : float, optional
+        Airspeed of a constant-speed sweep.
+    dynamic_pressures : array_like, optional
+        Increasing dynamic pressures of a constant-speed sweep.
     sweep : SpeedSweep, optional
         The constant-density sweep as one value, instead of ``rho`` and ``velocities``.
     units : str
+        Unit system, for reports.
     callback : callable, optional
-        Called as ``callback(i, n_points)`` after each requested point of the sweep.
+        Called as ``callback(i, n_points)`` as the sweep reaches its requested point
+        ``i`` (``i = 2, ..., n_points``).
     neutral_tol : float
         Relative tolerance of neutral stability (module docstring).
     max_step : float
@@ -826,16 +869,43 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
     ValueError
         Bad inputs; an oscillatory root inside the table's k range unstable at the
         first point (flutter below the sweep: start it lower).
+    TypeError
+        ``sweep`` is not a :class:`~msopt.flight.SpeedSweep`.
     """
-    data = fit.data
+    xs, cond = _ss_conditions(fit.data, structure, rho, velocities, V, dynamic_pressures,
+                              sweep, max_step)
+    ss = _StateSpace(fit, structure, cond, neutral_tol)
+    fine, where = _fine_grid(xs, max_step)
+    tracks, vec0 = _ss_tracks(ss, fine, where, xs.size, callback)
+    tols = np.array([ss.tol(x) for x in fine])
+    fc0 = cond(fine[0])
+    names, rigid_track = _ss_branch_names(ss, tracks[0], vec0, tols[0], fc0)
+    unstable = _ss_unstable_at_start(ss, tracks[0], vec0, tols[0], names, fc0)
+    flutter, modes = _ss_flutter_points(ss, fine, tracks, tols, names, rigid_track)
+    div = _ss_divergence(ss, fine)
+    vel = np.array([cond(x).V for x in fine])
+    qv = np.array([cond(x).q for x in fine])
+    damping = tracks.real / (np.abs(tracks) + 1e-300)
+    sel = where
+    return FlutterResult(method="statespace", velocities=vel[sel], dynamic_pressures=qv[sel],
+                         damping=damping[sel], frequency=np.abs(tracks[sel].imag),
+                         roots=tracks[sel], flutter=flutter, divergence=div, units=units,
+                         b=fit.data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
+                         unstable_at_start=unstable,
+                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)),
+                         flutter_modes=modes)
+
+
+def _ss_conditions(data, structure, rho, velocities, V, dynamic_pressures, sweep, max_step):
+    """The checked points ``xs`` of a state-space sweep (speeds at constant density, or
+    dynamic pressures at constant speed) and ``cond(x)``, the flight condition at each."""
     rho, velocities = _sweep(rho, velocities, sweep)
     if structure is None:
         raise ValueError("flutter needs the structure (M, K): none given")
     if (rho is None) == (V is None):
         raise ValueError("give rho with velocities (constant density) or V with "
                          "dynamic_pressures (constant speed)")
-    if not 0 < max_step <= 0.5:
-        raise ValueError(f"max_step must be in (0, 0.5], got {max_step!r}")
+    _check_max_step(max_step)
     if rho is not None:
         if velocities is None:
             raise ValueError("velocities are needed with rho")
@@ -854,91 +924,115 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
 
         def cond(x):
             return FlightCondition.from_q(x, Vc)
-    fine, where = _fine_grid(xs, max_step)
-    omega_max = float(np.sqrt(max(np.linalg.eigvals(np.linalg.solve(structure.M,
-                                                                     structure.K)).real.max(),
-                                  0.0)))
+    return xs, cond
 
-    def tol_at(fc):
-        return neutral_tol * max(omega_max, fc.V / data.b)
 
-    def eig_at(x, vectors=False):
-        A = ase_model(fit, structure, cond(x), hinge_outputs=False).A
+class _StateSpace:
+    """The ASE model (Eq. 11-12) along a sweep: its eigenvalues at a point ``x`` of the
+    sweep (a speed or a dynamic pressure, flight condition ``cond(x)``) and the
+    neutral-stability tolerance there."""
+
+    def __init__(self, fit, structure, cond, neutral_tol):
+        self.fit, self.structure, self.cond = fit, structure, cond
+        self.data = fit.data
+        self.neutral_tol = neutral_tol
+        w2 = np.linalg.eigvals(np.linalg.solve(structure.M, structure.K)).real.max()
+        self.omega_max = float(np.sqrt(max(w2, 0.0)))
+
+    def tol(self, x):
+        """Absolute neutral-stability tolerance at the point x (1/s)."""
+        return self.neutral_tol * max(self.omega_max, self.cond(x).V / self.data.b)
+
+    def eig(self, x, vectors=False):
+        """Eigenvalues (and eigenvectors with ``vectors``) of the model at the point x."""
+        A = ase_model(self.fit, self.structure, self.cond(x), hinge_outputs=False).A
         return np.linalg.eig(A) if vectors else np.linalg.eigvals(A)
 
-    def n_unstable_real(x):
-        ev = eig_at(x)
-        t = tol_at(cond(x))
+    def n_unstable_real(self, x):
+        """Real eigenvalues above the neutral tolerance at the point x."""
+        ev = self.eig(x)
+        t = self.tol(x)
         return int(np.sum((np.abs(ev.imag) <= t) & (ev.real > t)))
 
-    ev0, vec0 = eig_at(fine[0], vectors=True)
+
+def _ss_tracks(ss, fine, where, n_points, callback):
+    """Every eigenvalue tracked over the points ``fine`` by a linear assignment between
+    consecutive points, those of the first point ordered by frequency; the tracks that
+    start in the upper half plane or on the real axis (n_fine, n_track) and their
+    eigenvectors at the first point."""
+    ev0, vec0 = ss.eig(fine[0], vectors=True)
     order = np.lexsort((ev0.real, ev0.imag))
     ev0, vec0 = ev0[order], vec0[:, order]
-    N = ev0.size
-    tracks = np.zeros((fine.size, N), dtype=complex)
+    tracks = np.zeros((fine.size, ev0.size), dtype=complex)
     tracks[0] = ev0
     done = 0
     for i in range(1, fine.size):
-        ev = eig_at(fine[i])
+        ev = ss.eig(fine[i])
         cost = np.abs(tracks[i - 1][:, None] - ev[None, :])
         r, c = linear_sum_assignment(cost)
         tracks[i, r] = ev[c]
         if callback is not None and i in where:
             done += 1
-            callback(done + 1, xs.size)
-    t0 = tol_at(cond(fine[0]))
-    keep = np.flatnonzero(tracks[0].imag >= -t0)
-    tracks, vec0 = tracks[:, keep], vec0[:, keep]
-    tols = np.array([tol_at(cond(x)) for x in fine])
-    # names from the first point: the roots assigned jointly to the in-vacuo modes (as
-    # the p-k branches start) carry the mode names, rigid-body ones their flight-
-    # dynamics names; the others are aerodynamic lag roots
-    M = structure.M
+            callback(done + 1, n_points)
+    keep = np.flatnonzero(tracks[0].imag >= -ss.tol(fine[0]))
+    return tracks[:, keep], vec0[:, keep]
+
+
+def _ss_branch_names(ss, lam0, vec0, tol0, fc0):
+    """Names of the tracks from the first point (roots ``lam0``, eigenvectors ``vec0``):
+    the roots assigned jointly to the in-vacuo modes (as the p-k branches start) carry
+    the mode names, rigid-body ones their flight-dynamics names, the others are
+    aerodynamic lag roots; and which tracks are rigid-body branches."""
+    data, M = ss.data, ss.structure.M
     n_s = data.n_s
-    omega0, modes = _modes(structure, data.rigid_modes)
-    el = omega0[omega0 > 0]
-    w_low = 0.1 * float(el.min()) if el.size else 1.0
+    omega0, modes = _modes(ss.structure, data.rigid_modes)
+    w_low = _omega_low(omega0)
     p_ref = 1j * omega0.astype(complex)
     phi_ref = modes.astype(complex)
-    nr = len(data.rigid_modes)
-    if nr:  # rigid-body references: the fit's quasi-steady roots (A0 and slope at k = 0)
-        fc = cond(fine[0])
-        S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
-        Kq = structure.K - fc.q * np.asarray(fit.A0)[:n_s, :n_s]
-        Bq = structure.B - fc.q * data.b / fc.V * S
-        Mi = np.linalg.inv(M)
-        Aq = np.block([[np.zeros((n_s, n_s)), np.eye(n_s)], [-Mi @ Kq, -Mi @ Bq]])
-        lq, vq = np.linalg.eig(Aq)
-        up = lq.imag >= -1e-12 * (np.abs(lq) + w_low)
-        lq, vq = lq[up], vq[:n_s, up]
-        mq = _mac_matrix(phi_ref, vq, M)
-        dq = np.abs(lq[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + w_low)
-        cq = -mq + 0.1 * np.minimum(dq, 10.0) + (np.abs(lq) <= tols[0])[None, :]
-        rq, colq = linear_sum_assignment(cq)
-        for r, c in zip(rq, colq, strict=True):
-            if r < nr:
-                p_ref[r], phi_ref[:, r] = lq[c], vq[:, c]
-    lam0 = tracks[0]
-    mac = _mac_matrix(phi_ref, vec0[:n_s], M)
-    dist = np.abs(lam0[None, :] - p_ref[:, None]) / (np.abs(p_ref)[:, None] + w_low)
-    cost = -mac + 0.1 * np.minimum(dist, 10.0)
+    if data.rigid_modes:
+        p_ref, phi_ref = _quasi_steady_references(ss.fit, ss.structure, fc0, p_ref, phi_ref,
+                                                  w_low, tol0)
+    cost = _branch_cost(lam0, vec0[:n_s], p_ref, phi_ref, M, w_low)
     rows, cols = linear_sum_assignment(cost)
-    names = ["aerodynamic lag"] * tracks.shape[1]
-    rigid_track = np.zeros(tracks.shape[1], dtype=bool)
+    names = ["aerodynamic lag"] * lam0.size
+    rigid_track = np.zeros(lam0.size, dtype=bool)
     for r, c in zip(rows, cols, strict=True):
         if r < len(data.rigid_modes):
-            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tols[0],
+            names[c] = _rigid_root_name(lam0[c], vec0[:n_s, c], M, data, tol0,
                                         data.rigid_modes[r])
             rigid_track[c] = True
         else:
             names[c] = data.col_labels[int(np.argmax(np.abs(modes[:, r])))]
-    # roots unstable at the first point
+    return names, rigid_track
+
+
+def _quasi_steady_references(fit, structure, fc, p_ref, phi_ref, omega_low, zero_tol):
+    """The references of the rigid-body branches replaced by the fit's quasi-steady roots
+    at the flight condition ``fc`` (``A0`` and the slope at k = 0), assigned jointly to
+    all branches with the penalty on the neutral zero roots."""
+    data = fit.data
+    n_s = data.n_s
+    S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
+    A = _pk_matrix(np.linalg.inv(structure.M), structure.B, structure.K, fc.q, data.b, fc.V,
+                   np.asarray(fit.A0)[:n_s, :n_s], S)
+    lq, vq = _upper_half(*np.linalg.eig(A), n_s, omega_low)
+    cost = _branch_cost(lq, vq, p_ref, phi_ref, structure.M, omega_low, zero_tol)
+    p_ref, phi_ref = p_ref.copy(), phi_ref.copy()
+    for r, c in zip(*linear_sum_assignment(cost), strict=True):
+        if r < len(data.rigid_modes):
+            p_ref[r], phi_ref[:, r] = lq[c], vq[:, c]
+    return p_ref, phi_ref
+
+
+def _ss_unstable_at_start(ss, lam0, vec0, tol0, names, fc0):
+    """The tracks unstable at the first point, each with its cause (and a RuntimeWarning);
+    ValueError for an oscillatory one inside the table's k range."""
+    data = ss.data
     unstable = []
-    fc0 = cond(fine[0])
-    for j in np.flatnonzero(tracks[0].real > tols[0]):
-        lam = tracks[0, j]
-        cause = _diagnose(lam, vec0[:, j], fit, structure, fc0, tols[0])
-        real = abs(lam.imag) <= tols[0]
+    for j in np.flatnonzero(lam0.real > tol0):
+        lam = lam0[j]
+        cause = _diagnose(lam, vec0[:, j], ss.fit, ss.structure, fc0, tol0)
+        real = abs(lam.imag) <= tol0
         k = abs(lam.imag) * data.b / fc0.V
         if not real and k <= data.k[-1]:
             raise ValueError(f"the first point of the sweep is already unstable (eigenvalue "
@@ -946,10 +1040,16 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
         unstable.append({"root": [float(lam.real), float(lam.imag)], "branch": names[j],
                          "kind": "real" if real else "oscillatory", "cause": cause})
         warnings.warn(f"state-space model unstable at the first point of the sweep: root "
-                      f"{lam:.4g} ({names[j]}): {cause}", RuntimeWarning, stacklevel=2)
+                      f"{lam:.4g} ({names[j]}): {cause}", RuntimeWarning,
+                      stacklevel=3)  # the caller of statespace_flutter
+    return unstable
+
+
+def _ss_flutter_points(ss, fine, tracks, tols, names, rigid_track):
+    """Flutter points (sorted by dynamic pressure, then speed) and their structural
+    eigenvectors: every oscillatory track, stable at the first point, whose real part
+    crosses zero upwards between two points of ``fine``."""
     started_unstable = tracks[0].real > tols[0]
-    vel = np.array([cond(x).V for x in fine])
-    qv = np.array([cond(x).q for x in fine])
     flutter = []
     for j in range(tracks.shape[1]):
         if started_unstable[j]:
@@ -959,47 +1059,51 @@ def statespace_flutter(fit: FitResult, structure: Structure, *, rho: float | Non
             if not (abs(a.imag) > tols[i] and abs(bb.imag) > tols[i + 1]
                     and a.real <= 0 < bb.real):
                 continue
-
-            def re_at(x, i=i, j=j):
-                ev = eig_at(x)
-                t = (x - fine[i]) / (fine[i + 1] - fine[i])
-                guess = tracks[i, j] + t * (tracks[i + 1, j] - tracks[i, j])
-                return ev[np.argmin(np.abs(ev - guess))]
-
-            try:
-                xf = brentq(lambda x: re_at(x).real, fine[i], fine[i + 1],
-                            xtol=1e-12 * fine[i + 1])
-            except ValueError:
-                xf = fine[i] - a.real * (fine[i + 1] - fine[i]) / (bb.real - a.real)
-                warnings.warn(
-                    f"state space: the flutter point of branch {j} ({names[j]}) could not "
-                    f"be refined by a root solve; linear interpolation used",
-                    RuntimeWarning, stacklevel=2)
-            lam = re_at(xf)
-            fc = cond(xf)
-            ev, vv = eig_at(xf, vectors=True)
-            c = int(np.argmin(np.abs(ev - lam)))
-            mech, share = _mechanism(names[j], vv[:n_s, c], M, data, rigid_track[j])
-            pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, names[j], mech, share)
-            flutter.append((pt, vv[:n_s, c]))
+            flutter.append(_ss_crossing(ss, fine, tracks, i, j, names[j], rigid_track[j]))
     flutter.sort(key=lambda r: (r[0]["dynamic_pressure"], r[0]["speed"]))
-    modes = [phi for _, phi in flutter]
-    flutter = [pt for pt, _ in flutter]
+    return [pt for pt, _ in flutter], [phi for _, phi in flutter]
+
+
+def _ss_crossing(ss, fine, tracks, i, j, name, rigid):
+    """Track ``j``'s crossing between ``fine[i]`` and ``fine[i + 1]``, refined by a root
+    solve on the real part of the eigenvalue nearest the track (linear interpolation,
+    with a warning, where that fails): the flutter point and its eigenvector."""
+    data = ss.data
+    n_s = data.n_s
+    a, bb = tracks[i, j], tracks[i + 1, j]
+
+    def re_at(x):
+        ev = ss.eig(x)
+        t = (x - fine[i]) / (fine[i + 1] - fine[i])
+        guess = tracks[i, j] + t * (tracks[i + 1, j] - tracks[i, j])
+        return ev[np.argmin(np.abs(ev - guess))]
+
+    try:
+        xf = brentq(lambda x: re_at(x).real, fine[i], fine[i + 1], xtol=1e-12 * fine[i + 1])
+    except ValueError:
+        xf = fine[i] - a.real * (fine[i + 1] - fine[i]) / (bb.real - a.real)
+        warnings.warn(  # stacklevel: the caller of statespace_flutter
+            f"state space: the flutter point of branch {j} ({name}) could not "
+            f"be refined by a root solve; linear interpolation used",
+            RuntimeWarning, stacklevel=4)
+    lam = re_at(xf)
+    fc = ss.cond(xf)
+    ev, vv = ss.eig(xf, vectors=True)
+    c = int(np.argmin(np.abs(ev - lam)))
+    mech, share = _mechanism(name, vv[:n_s, c], ss.structure.M, data, rigid)
+    pt = _point(fc.V, fc.q, abs(lam.imag), data.b, j, name, mech, share)
+    return pt, vv[:n_s, c]
+
+
+def _ss_divergence(ss, fine):
+    """Real roots crossing zero upwards along ``fine`` (``"free"`` with rigid-body modes,
+    else ``"static"``)."""
+    kind = "free" if ss.data.rigid_modes else "static"
     div = []
-    for xd in _zero_crossings(n_unstable_real, fine):
-        fc = cond(xd)
-        div.append(DivergencePoint(speed=float(fc.V), dynamic_pressure=float(fc.q),
-                                   kind="free" if data.rigid_modes else "static"))
-    absr = np.abs(tracks) + 1e-300
-    damping = tracks.real / absr
-    sel = where
-    return FlutterResult(method="statespace", velocities=vel[sel], dynamic_pressures=qv[sel],
-                         damping=damping[sel], frequency=np.abs(tracks[sel].imag),
-                         roots=tracks[sel], flutter=flutter, divergence=div, units=units,
-                         b=data.b, branch_names=tuple(names), neutral_tol=neutral_tol,
-                         unstable_at_start=unstable,
-                         rigid_branches=tuple(int(j) for j in np.flatnonzero(rigid_track)),
-                         flutter_modes=modes)
+    for xd in _zero_crossings(ss.n_unstable_real, fine):
+        fc = ss.cond(xd)
+        div.append(DivergencePoint(speed=float(fc.V), dynamic_pressure=float(fc.q), kind=kind))
+    return div
 
 
 def compare_flutter(model, baseline) -> FlutterError:
