@@ -71,8 +71,9 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import eigh
 
-from msopt.aero import AeroData, Problem, Structure
+from msopt.aero import AeroData, Structure
 from msopt.constraints import Constraints
+from msopt.problem import Problem
 
 from ._cache import load_cached, rebuild_main
 

@@ -39,8 +39,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import hankel2, jv
 
-from msopt.aero import AeroData, Problem, Structure
+from msopt.aero import AeroData, Structure
 from msopt.constraints import Constraints
+from msopt.problem import Problem
 
 __all__ = [
     "theodorsen", "sears", "section_Q", "flap_coefficients", "section_flap_Q", "load",

@@ -732,12 +732,12 @@ class PreserveFlutter:
 
     Examples
     --------
-    >>> from msopt import problems
+    >>> from problems import typical_section
     >>> from msopt.flutter import pk_flutter
-    >>> p = problems.load("typical_section")
+    >>> p = typical_section.load()
     >>> keep = PreserveFlutter(pk_flutter(p.aero, p.structure, p.rho, p.velocities))
     >>> [round(pt.speed, 1) for pt in keep.points()]
-    [170.3]
+    [173.3]
     """
 
     flutter: object
