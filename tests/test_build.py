@@ -194,15 +194,22 @@ def test_cli_bad_input(tmp_path, text, message):
 
 
 def test_failed_step_keeps_what_was_written(tmp_path):
-    """The p-k step fails (the sweep starts above the flutter speed, 173 ft/s, which only
-    the analysis can tell) after the fit was written; inputs that can be checked are
-    checked before the fit (test_bad_inputs.py)."""
+    """A step that fails after the fit keeps the fit and the model: the state-space
+    flutter step (the sweep starts above the flutter speed, 173 ft/s, which only the
+    analysis can tell). The p-k baseline runs before the fit, so there a failure costs no
+    fit and writes nothing; inputs that can be checked are checked before both
+    (test_bad_inputs.py)."""
     text = ('[data]\nsource = "typical_section"\n[fit]\nlags = 2\n[flight]\n'
             'velocities = [180.0, 200.0, 220.0]\n')
-    r = run("build", write(tmp_path, text), "--out", str(tmp_path / "out"), "--quiet")
-    assert r.returncode == 2 and "flutter (p-k on the table): the first speed" in r.stderr
+    r = run("build", write(tmp_path, text + '[flutter]\nmethods = ["statespace"]\n'), "--out",
+            str(tmp_path / "out"), "--quiet")
+    assert r.returncode == 2 and "flutter (state space): the first point" in r.stderr
     assert (tmp_path / "out" / "fit.npz").is_file()
+    assert (tmp_path / "out" / "model.npz").is_file()
     assert not (tmp_path / "out" / "summary.json").exists()
+    r = run("build", write(tmp_path, text), "--out", str(tmp_path / "pk"), "--quiet")
+    assert r.returncode == 2 and "flutter (p-k on the table): the first speed" in r.stderr
+    assert not (tmp_path / "pk").exists()
 
 
 def test_cli_inconsistent_sizes(tmp_path):
