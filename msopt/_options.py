@@ -26,7 +26,18 @@ __all__ = ["OptionError", "option", "check_options", "toml_schema", "from_table"
 
 class OptionError(ValueError):
     """A bad option value; ``section`` and ``field`` name it (``field`` None: the
-    section as a whole)."""
+    section as a whole).
+
+    Parameters
+    ----------
+    section : str
+        The section's name (its ``SECTION``; empty for none), kept as ``section``.
+    name : str or None
+        The offending field, kept as ``field``; None when the section as a whole is
+        at fault.
+    message : str
+        The message, which names the section and the field itself.
+    """
 
     def __init__(self, section: str, name: str | None, message: str):
         super().__init__(message)
@@ -78,7 +89,19 @@ def option(default=MISSING, help: str = "", *, factory=MISSING, methods=None, al
 
 
 def field_default(f):
-    """The default of a dataclass field (of its factory where it has one)."""
+    """The default of a dataclass field (of its factory where it has one).
+
+    Parameters
+    ----------
+    f : dataclasses.Field
+        A field of a section class, e.g. from :func:`dataclasses.fields`.
+
+    Returns
+    -------
+    object
+        ``f.default``; else a fresh ``f.default_factory()``; else
+        ``dataclasses.MISSING`` (a field without default).
+    """
     if f.default is not MISSING:
         return f.default
     if f.default_factory is not MISSING:

@@ -49,9 +49,19 @@ def _check_finite(name: str, a: np.ndarray) -> None:
 
 @dataclass(frozen=True)
 class Partition:
-    """Slices of the blocks of ``Q[:, rows, cols]``: ``s`` the structural modes (rows
-    and columns), ``c`` the control-surface and ``g`` the gust columns, ``h`` the
-    hinge-moment rows."""
+    """Slices of the blocks of ``Q[:, rows, cols]`` (:func:`partition` makes them).
+
+    Parameters
+    ----------
+    s : slice
+        The structural modes: the first ``n_s`` rows and the first ``n_s`` columns.
+    c : slice
+        The control-surface columns, after the structural ones.
+    g : slice
+        The gust columns, after the control-surface ones.
+    h : slice
+        The hinge-moment rows, after the structural ones (empty when ``n_h = 0``).
+    """
 
     s: slice
     c: slice
@@ -275,10 +285,25 @@ class AeroData:
     def k_index(self, value: float, *, name: str = "k", rtol: float = 1e-9) -> int:
         """Index of a tabulated reduced frequency.
 
+        Parameters
+        ----------
+        value : float
+            The reduced frequency to find in ``k``.
+        name : str
+            What ``value`` is, for the error message (e.g. ``"k0"``).
+        rtol : float
+            Relative tolerance of the match, ``|k - value| <= rtol |value|`` (so
+            ``value = 0`` must match exactly).
+
+        Returns
+        -------
+        int
+            Index into ``k`` (the first match).
+
         Raises
         ------
         ValueError
-            If ``value`` is not in the table (relative tolerance ``rtol``).
+            If ``value`` is not in the table, with the tabulated ``k`` in the message.
         """
         value = float(value)
         hit = np.flatnonzero(np.abs(self.k - value) <= rtol * max(abs(value), 1e-300))
@@ -294,6 +319,23 @@ class AeroData:
 
         Row ``i`` and column ``i`` of Q are multiplied by ``factor`` (the (i, i)
         term by ``factor**2``), as when the mode shape is rescaled.
+
+        Parameters
+        ----------
+        i : int
+            Index of the structural mode, ``0 <= i < n_s``.
+        factor : float
+            Scale of the mode shape.
+
+        Returns
+        -------
+        AeroData
+            The scaled table; the other fields unchanged.
+
+        Raises
+        ------
+        ValueError
+            ``i`` outside the structural modes.
         """
         if not 0 <= i < self.n_s:
             raise ValueError(f"mode index i = {i} outside 0..{self.n_s - 1}")
@@ -303,7 +345,25 @@ class AeroData:
         return self.replace(Q=Q)
 
     def replace(self, **changes) -> AeroData:
-        """Copy with some fields changed (validated again)."""
+        """Copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            New values of fields of :class:`AeroData` by name (``Q=...``,
+            ``rigid_modes=...``); the others are kept.
+
+        Returns
+        -------
+        AeroData
+
+        Raises
+        ------
+        ValueError
+            The changed table fails the constructor's checks (see the class).
+        TypeError
+            A name that is not a field, or a non-numeric ``Q`` or ``b``.
+        """
         fields = {
             f: getattr(self, f)
             for f in (
