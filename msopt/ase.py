@@ -103,14 +103,43 @@ def check_positive_definite(name: str, M: np.ndarray) -> None:
 class ASEModel:
     """Linear state-space model ``x' = A x + B u``, ``y = C x + D u`` with named signals.
 
-    Attributes
+    Made by :func:`ase_model` (Eq. 11-16); time is in the data's units (the Laplace
+    variable ``s = s_bar V / b``). Below, ``n_x = 2 n_s + n_lag_states`` states,
+    ``n_u = 3 n_c + 2 n_g`` inputs (``+ n_s`` with generalized-force inputs) and
+    ``n_out`` outputs.
+
+    Parameters
     ----------
-    A, B, C, D : ndarray
-    state_labels, input_labels, output_labels : tuple of str
+    A : ndarray, shape (n_x, n_x)
+        State matrix (Eq. 11).
+    B : ndarray, shape (n_x, n_u)
+        Input matrix (Eq. 11-12).
+    C : ndarray, shape (n_out, n_x)
+        Output matrix (Eq. 13-16).
+    D : ndarray, shape (n_out, n_u)
+        Feedthrough matrix (Eq. 13-16).
+    state_labels : tuple of str
+        Name of each state, in order ``xi[<mode>]``, ``xi_dot[<mode>]`` (the column
+        labels of the structural modes), then ``x_a[0]``, ``x_a[1]``, ... (the lag
+        states, Eq. 7).
+    input_labels : tuple of str
+        Name of each input, in order ``delta[<surface>]``, ``delta_dot[...]``,
+        ``delta_ddot[...]``, ``w[<gust>]``, ``w_dot[...]`` and, with generalized-force
+        inputs, ``f[<mode>]``.
+    output_labels : tuple of str
+        Name of each output, in order ``xi[<mode>]`` (modal outputs), the sensors'
+        names, then ``hinge[<row>]`` (the hinge-moment row labels).
     flight : FlightCondition
-    n_s, n_lag_states, n_c, n_g : int
-        Structural modes, aerodynamic lag states, control surfaces, gusts
-        (``n_lag`` is the former name of ``n_lag_states``).
+        Density and airspeed the matrices hold.
+    n_s : int
+        Number of structural modes.
+    n_lag_states : int
+        Number of aerodynamic lag states, the size of the fit's ``R`` (``n_lag`` is its
+        former, deprecated name).
+    n_c : int
+        Number of control surfaces.
+    n_g : int
+        Number of gust inputs.
     fit : FitResult
         The approximation the model was built from.
     """
@@ -138,6 +167,7 @@ class ASEModel:
 
     @property
     def n_states(self) -> int:
+        """Number of states, ``2 n_s + n_lag_states``."""
         return self.A.shape[0]
 
     def eigenvalues(self) -> np.ndarray:
@@ -146,7 +176,19 @@ class ASEModel:
         return ev[np.lexsort((ev.real, ev.imag))]
 
     def frequency_response(self, omega) -> np.ndarray:
-        """``C (i omega I - A)^-1 B + D`` at each omega: shape (n_omega, n_out, n_in)."""
+        """``C (i omega I - A)^-1 B + D`` at each omega, per column of ``B``.
+
+        Parameters
+        ----------
+        omega : float or array_like, shape (n_omega,)
+            Circular frequencies (rad per time unit of the data, e.g. rad/s).
+
+        Returns
+        -------
+        ndarray, shape (n_omega, n_out, n_u), complex
+            The transfer matrix from each input of ``input_labels`` (``delta``,
+            ``delta'`` and ``delta''`` apart) to each output.
+        """
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
         n = self.n_states
         out = np.empty((omega.size, self.C.shape[0], self.B.shape[1]), dtype=complex)
@@ -160,9 +202,14 @@ class ASEModel:
         delta``, ``delta'' = -omega^2 delta``), unit ``w`` of each gust (``w' = i omega w``),
         then each generalized force when the model has force inputs.
 
+        Parameters
+        ----------
+        omega : float or array_like, shape (n_omega,)
+            Circular frequencies (rad per time unit of the data, e.g. rad/s).
+
         Returns
         -------
-        ndarray, shape (n_omega, n_out, n_c + n_g (+ n_s))
+        ndarray, shape (n_omega, n_out, n_c + n_g (+ n_s)), complex
         """
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
         G = self.frequency_response(omega)
@@ -201,14 +248,37 @@ class ASEModel:
         }
 
     def save_npz(self, path: str | os.PathLike) -> Path:
-        """Write A, B, C, D, the labels and the flight condition to ``.npz``."""
+        """Write A, B, C, D, the labels and the flight condition to ``.npz``.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file, replaced if it exists. Give it the ``.npz`` suffix: numpy adds
+            one to a name without it, and the returned path would lack it.
+
+        Returns
+        -------
+        Path
+            ``path`` as a :class:`~pathlib.Path`.
+        """
         path = Path(path)
         np.savez_compressed(path, **self.arrays())
         return path
 
     def save_mat(self, path: str | os.PathLike) -> Path:
         """Write a MATLAB ``.mat`` file (A, B, C, D, state/input/output names as cell
-        arrays of strings, rho, V, q)."""
+        arrays of strings, rho, V, q).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file, replaced if it exists.
+
+        Returns
+        -------
+        Path
+            ``path`` as a :class:`~pathlib.Path`.
+        """
         from scipy.io import savemat
 
         path = Path(path)
