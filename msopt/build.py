@@ -51,7 +51,17 @@ log = logging.getLogger(__name__)
 
 
 class BuildError(RuntimeError):
-    """A build step failed; ``step`` names it."""
+    """A build step failed; ``step`` names it.
+
+    Parameters
+    ----------
+    step : str
+        The step's name as :func:`build` reports it to ``progress`` (``"load"``,
+        ``"check inputs"``, ``"weights"``, ``"fit"``, ``"state-space model"``, ...,
+        ``"output"`` for an output directory that cannot be written); kept as ``step``.
+    message : str
+        Why it failed; the exception's text is ``"<step>: <message>"``.
+    """
 
     def __init__(self, step: str, message: str):
         super().__init__(f"{step}: {message}")
@@ -60,9 +70,30 @@ class BuildError(RuntimeError):
 
 @dataclass(frozen=True)
 class BuildInputs:
-    """The checked inputs of a build (the ``load`` step): the problem, the speed sweep of
-    both flutter analyses, the model's flight condition (the reference speed at the
-    sweep's density), constraints, sensors, actuators and weighting."""
+    """The checked inputs of a build (the ``load`` step, :func:`load_step`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The loaded problem (:class:`~msopt.problem.Problem`): the table ``aero``, its
+        structure (never None here: the model needs it), the recommended constraints
+        and flight data.
+    sweep : SpeedSweep
+        The speed sweep of both flutter analyses (``[flight]``, else the problem's).
+    flight : FlightCondition
+        The model's flight condition: the reference speed at the sweep's density.
+    constraints : Constraints
+        The problem's constraints with the file's ``[constraints]`` on top
+        (:func:`spec_constraints`).
+    sensors : tuple of Sensor
+        The ``[[sensors]]``, in file order, each with one ``psi`` entry per mode.
+    actuators : tuple of Actuator
+        The ``[[actuators]]``, one per control surface: in column order when they name
+        their surfaces, else in file order (empty without them).
+    weighting : str or PhysicalWeighting
+        The ``[weighting] method`` name (``"normalized"``, ``"none"``), or the
+        :class:`~msopt.weights.PhysicalWeighting` of ``method = "physical"``.
+    """
 
     problem: object
     sweep: SpeedSweep
@@ -93,29 +124,39 @@ class BuildResult:
     """What a build produced, as typed objects; ``summary`` (the content of
     ``summary.json``) and the report are derived from it.
 
-    Attributes
+    Parameters
     ----------
     spec : BuildSpec
         The problem file.
     inputs : BuildInputs
         The checked inputs (problem, flight condition, constraints, weighting).
     fit : FitResult
+        The fit of ``[fit]`` (:func:`fit_step`).
     model : ASEModel
         The open-loop model at the reference speed.
-    closed_loop : control.StateSpace or None
-    pk, statespace : FlutterResult or None
-        Flutter by p-k on the table and of the state-space model.
-    comparison : ComparisonResult or None
-        The ``[compare]`` sweep.
+    closed_loop : control.StateSpace, optional
+        The closed loop of :func:`msopt.ase.closed_loop` when the file gives actuators
+        and control gains; default None.
+    pk : FlutterResult, optional
+        Flutter by p-k on the table; None when ``[flutter] methods`` lacks ``"pk"``.
+    statespace : FlutterResult, optional
+        Flutter of the state-space model; None when ``[flutter] methods`` lacks
+        ``"statespace"``.
+    comparison : ComparisonResult, optional
+        The ``[compare]`` sweep; None without that section.
     frequency_response_error : float
-        Largest relative difference between the realization's frequency response and
-        the direct one from ``Q~(i omega b / V)`` (the check step).
-    times_s : dict
-        Wall time per step (``load``, ``fit``, ``pk``, ``model``, ``checks``, ``report``,
-        ``total``).
-    outputs : dict
-        Name -> path of every file written (the outputs step).
+        Largest difference between the realization's frequency response and the direct
+        one from ``Q~(i omega b / V)``, relative to the largest direct response (the
+        check step); default NaN (not checked).
+    times_s : dict of str to float
+        Wall time per step in seconds (``load``, ``pk``, ``fit``, ``model``,
+        ``checks``, ``report``, ``total``); default empty.
+    outputs : dict of str to Path
+        Name -> path of every file written (the outputs step: ``fit``, ``model_npz``,
+        ``model_mat``, ``closed_loop``, ``figure_<name>``, ``summary``, ``report``, those
+        that were made); default empty.
     out_dir : Path
+        The output directory; default ``msopt-out``.
     """
 
     spec: BuildSpec
