@@ -67,6 +67,22 @@ class SerialExecutor:
     """Runs each task at submission, in this process (``jobs=1``)."""
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
+        """Run ``fn(*args, **kwargs)`` now and return its finished future.
+
+        Parameters
+        ----------
+        fn : callable
+            The task.
+        *args
+            Its positional arguments.
+        **kwargs
+            Its keyword arguments.
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Done: ``result()`` gives the return value, or raises what ``fn`` raised.
+        """
         fut: Future = Future()
         try:
             fut.set_result(fn(*args, **kwargs))
@@ -75,7 +91,13 @@ class SerialExecutor:
         return fut
 
     def shutdown(self, wait: bool = True) -> None:
-        """Nothing to release."""
+        """Nothing to release: every task has already run.
+
+        Parameters
+        ----------
+        wait : bool
+            Ignored (accepted as by ``concurrent.futures.Executor.shutdown``).
+        """
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
@@ -148,7 +170,7 @@ def _flutter_errors(res, check, baseline):
 class ComparisonRow(Record):
     """One fit of a sweep (reads as a mapping too: ``row["eps_total"]``).
 
-    Attributes
+    Parameters
     ----------
     m : int
         Number of roots.
@@ -157,15 +179,24 @@ class ComparisonRow(Record):
     n_lag_states : int
         Lag states of the fit (Roger: ``m * min(n_rows, n_cols)``).
     roots : tuple of float
+        The fit's distinct roots (``FitResult.roots``, negative, nearest zero first).
     eps_total : float
-        Eq. 30.
+        The fit's total weighted error eps_t (Eq. 30).
     success : bool
+        The fit succeeded and, with a flutter check, its model is stable at the first
+        speed of the sweep.
     message : str
+        The fit's message, with ``flutter_note`` appended when the model is unstable
+        at the first speed.
     max_constraint_violation : float
+        Largest violation of the fit's constraints (``FitResult``'s).
     time_s : float
-        Wall time of the fit (an NLP's without its ALS start at fixed roots).
-    flutter_speed_pct, flutter_frequency_pct : float or None
-        With a flutter check: state-space flutter errors against p-k (percent).
+        Wall time of the fit in seconds (an NLP's without its ALS start at fixed roots).
+    flutter_speed_pct : float or None
+        With a flutter check: the state-space flutter speed's error against p-k on the
+        table, percent; None without a check or without both flutter points.
+    flutter_frequency_pct : float or None
+        The same for the flutter frequency.
     flutter_note : str
         With a flutter check: why there is no error (e.g. no flutter in the sweep), or a
         root of the model unstable at the first speed with its cause and remedy (the
@@ -255,22 +286,26 @@ def _compare_one(data, m, constraints, weighting, fit, methods, check=None, base
 class ComparisonResult:
     """Rows of a sweep (one per method and m) and the lag states each method needs.
 
-    Attributes
+    Parameters
     ----------
     rows : list of ComparisonRow
-        Sorted by m then method.
-    target : float or None
-    needed : dict
+        Sorted by m, then by method in the order of :data:`METHODS`.
+    target : float, optional
+        The eps_t to reach (:func:`compare`'s ``target``); default None.
+    needed : dict of str to int or None
         Per method, the fewest lag states reaching ``eps_total <= target`` (None if
-        none in the sweep); empty without a target.
+        none in the sweep); empty without a target (the default).
     wall_time_s : float
-    baseline : FlutterCrossing or None
-        The p-k flutter point on the table (with a flutter check).
-    flutter_target : float or None
-        Percent.
-    needed_flutter : dict
+        Wall time of the sweep's fits in seconds (the p-k baseline not counted);
+        default 0.
+    baseline : FlutterCrossing, optional
+        The p-k flutter point on the table (with a flutter check); default None.
+    flutter_target : float, optional
+        The flutter speed and frequency error to reach, percent; default None.
+    needed_flutter : dict of str to int or None
         Per method, the fewest lag states whose flutter speed and frequency errors are
-        both within ``flutter_target`` percent.
+        both within ``flutter_target`` percent (None if none in the sweep); empty
+        without a flutter target (the default).
     """
 
     rows: list
@@ -282,7 +317,17 @@ class ComparisonResult:
     needed_flutter: dict = field(default_factory=dict)
 
     def table(self, method: str) -> list[dict]:
-        """The rows of one method, by m."""
+        """The rows of one method, by m.
+
+        Parameters
+        ----------
+        method : str
+            One of :data:`METHODS`; a method the sweep did not run gives no rows.
+
+        Returns
+        -------
+        list of ComparisonRow
+        """
         return [r for r in self.rows if r.method == method]
 
     def to_dict(self) -> dict:
