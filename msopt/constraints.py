@@ -348,26 +348,41 @@ def _rigid_targets(data: AeroData, flags: _Flags):
 class ConstraintTable:
     """Constraints in force, term by term (output of :meth:`Constraints.resolve`).
 
-    Attributes
+    Parameters
     ----------
     k : ndarray, shape (n_k,)
         The table's reduced frequencies.
     k0_index : int
         Index of the k = 0 point, -1 if none.
     k0 : ndarray of bool, shape (n_rows, n_cols)
-        Real part matched at k = 0: at the k = 0 point, or where ``a0_target`` is
-        set, ``A0 = a0_target``.
-    kf_index, kg_index : ndarray of int, shape (n_rows, n_cols)
-        Index into ``k`` of the match point, -1 where there is none.
+        Real part matched at k = 0 (Eq. 21): at the k = 0 point, or where ``a0_target``
+        is set, ``A0 = a0_target``.
+    kf_index : ndarray of int, shape (n_rows, n_cols)
+        Index into ``k`` of the real-part match point ``k_f`` (Eq. 23), -1 where there
+        is none.
+    kg_index : ndarray of int, shape (n_rows, n_cols)
+        Index into ``k`` of the imaginary-part match point ``k_g`` (Eq. 22), -1 where
+        there is none.
     a2_zero : ndarray of bool, shape (n_rows, n_cols)
-    a0_target : ndarray, shape (n_rows, n_cols)
-        ``Re Q(0)`` that ``A0`` must equal (rigid-body columns), NaN elsewhere.
-    slope_target : ndarray, shape (n_rows, n_cols)
+        Terms constrained to ``A2 = 0``.
+    a0_target : ndarray, shape (n_rows, n_cols), optional
+        ``Re Q(0)`` that ``A0`` must equal (rigid-body columns: the kinematically
+        consistent limit of :class:`msopt.rigid.RigidKinematics`), NaN elsewhere.
+        Default None: NaN everywhere.
+    slope_target : ndarray, shape (n_rows, n_cols), optional
         Slope ``dQ~/d(ik)`` at k = 0 that ``A1 - D R^-1 E`` must equal (rigid-body
-        columns), NaN elsewhere.
-    rigid_change : (float, float) or None
-        Relative change of the rigid-body limits from the table's estimates
-        (:class:`msopt.rigid.RigidKinematics`), or None without rigid-body targets.
+        columns), NaN elsewhere. Default None: NaN everywhere.
+    rigid_change : (float, float), optional
+        Relative change of the rigid-body limits ``Re Q(0)`` and slope from the
+        table's estimates (``change_Q0``, ``change_slope`` of
+        :class:`msopt.rigid.RigidKinematics`); None (the default) without rigid-body
+        targets.
+
+    Raises
+    ------
+    ValueError
+        An array whose shape differs from ``k0``'s, or a k = 0 match (``k0`` without
+        ``a0_target``) with ``k0_index = -1``.
     """
 
     k: np.ndarray
@@ -422,7 +437,21 @@ class ConstraintTable:
         """Constraints of term (i, j) as ``(kind, k_index)`` with kind in
         ``"re"`` (real-part match), ``"im"`` (imaginary-part match), ``"a2"`` (A2 = 0),
         ``"a0"`` (``A0 = a0_target``) and ``"slope"`` (slope at k = 0 equal to
-        ``slope_target``); the last three have index -1."""
+        ``slope_target``); the last three have index -1.
+
+        Parameters
+        ----------
+        i : int
+            Row of the term.
+        j : int
+            Column of the term.
+
+        Returns
+        -------
+        list of (str, int)
+            In the order k = 0 (``"re"`` or ``"a0"``), ``k_f``, ``"a2"``, ``k_g``,
+            ``"slope"``; empty for an unconstrained term.
+        """
         out = []
         if self.k0[i, j]:
             out.append(("a0", -1) if self.a0_set[i, j] else ("re", self.k0_index))
@@ -491,7 +520,27 @@ class ConstraintTable:
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> ConstraintTable:
-        """Inverse of :meth:`as_arrays`."""
+        """Inverse of :meth:`as_arrays`.
+
+        Parameters
+        ----------
+        arrays : mapping of str to ndarray
+            The arrays of :meth:`as_arrays` by their keys (e.g. read back from an
+            ``.npz`` file); ``a0_target``, ``slope_target`` and ``rigid_change`` may be
+            missing.
+
+        Returns
+        -------
+        ConstraintTable
+
+        Raises
+        ------
+        KeyError
+            A required key (``k``, ``k0_index``, ``k0``, ``kf_index``, ``kg_index``,
+            ``a2_zero``) is missing.
+        ValueError
+            The arrays disagree in shape.
+        """
         rc = arrays.get("rigid_change")
         return cls(
             k=np.asarray(arrays["k"], dtype=float),
