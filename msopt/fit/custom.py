@@ -27,7 +27,7 @@ bound the trace of A2::
         Custom(lambda ap: ap.A2[0, 0] + ap.A2[1, 1], lower=-5.0, upper=5.0, name="trace A2"),
     ]
     res = fit_nlp(data, lags=4, extra=extra)
-    res.extra_violations       # {"MatchAt(k=0.35)": 1e-13, "trace A2": 0.0}
+    res.extra_violations       # by name: "MatchAt(k=0.35, real)", "trace A2"
 """
 
 from __future__ import annotations
@@ -49,16 +49,22 @@ __all__ = [
 class SymbolicApproximation:
     """Symbolic approximation handed to :class:`Custom` constraints.
 
-    Attributes
+    Built by :func:`msopt.fit.fit_nlp`, not by users; every argument is keyword-only and
+    kept as the attribute of the same name.
+
+    Parameters
     ----------
-    A0, A1, A2 : casadi.SX or casadi.MX, (n_rows, n_cols)
-        SX for small problems, MX for large ones (``NLPSettings.expand``); write
-        constraints with operations both support (arithmetic, ``casadi.mtimes``,
-        indexing, ``casadi.sumsqr`` ...).
-    D : (n_rows, m)
-    E : (m, n_cols)
-    R : (m, 1)
-        The roots (decision variables when they are free, constants otherwise).
+    A0, A1, A2 : casadi.SX or casadi.MX, shape (n_rows, n_cols)
+        The coefficient matrices of Eq. 4. SX for small problems, MX for large ones
+        (``NLPSettings.expand``); write constraints with operations both support
+        (arithmetic, ``casadi.mtimes``, indexing, ``casadi.sumsqr`` ...).
+    D : casadi.SX or casadi.MX, shape (n_rows, m)
+        The lag coefficients on the left.
+    E : casadi.SX or casadi.MX, shape (m, n_cols)
+        The lag coefficients on the right.
+    R : casadi.SX, casadi.MX or casadi.DM, shape (m, 1)
+        The roots, the diagonal of R (decision variables when they are free, a
+        constant ``DM`` otherwise).
     data : AeroData
         The table being fitted.
     """
@@ -68,7 +74,18 @@ class SymbolicApproximation:
         self.data = data
 
     def Q(self, k: float):
-        """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20), two (n_rows, n_cols) expressions."""
+        """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20).
+
+        Parameters
+        ----------
+        k : float
+            Reduced frequency, any value >= 0 (tabulated or not).
+
+        Returns
+        -------
+        re, im : casadi.SX or casadi.MX, shape (n_rows, n_cols)
+            ``Re Q~(ik)`` and ``Im Q~(ik)`` as expressions of the decision variables.
+        """
         import casadi as ca
 
         k = float(k)
@@ -300,6 +317,18 @@ class MatchAt:
     def linear_rows(self, data: AeroData, table) -> LinearRows:
         """One equality per selected term and part (:class:`~msopt.fit.linear.LinearRows`).
 
+        Parameters
+        ----------
+        data : AeroData
+            The table being fitted.
+        table : ConstraintTable
+            Its resolved table constraints (:meth:`~msopt.constraints.Constraints.resolve`):
+            at a tabulated k, a part they already match there is refused.
+
+        Returns
+        -------
+        LinearRows
+
         Raises
         ------
         ValueError
@@ -387,6 +416,18 @@ class SlopeAtZero:
     def linear_rows(self, data: AeroData, table) -> LinearRows:
         """One equality per selected term (:class:`~msopt.fit.linear.LinearRows`).
 
+        Parameters
+        ----------
+        data : AeroData
+            The table being fitted.
+        table : ConstraintTable
+            Its resolved table constraints (:meth:`~msopt.constraints.Constraints.resolve`):
+            terms whose slope they already fix cannot be selected.
+
+        Returns
+        -------
+        LinearRows
+
         Raises
         ------
         ValueError
@@ -417,7 +458,27 @@ class SlopeAtZero:
 
 @dataclass(frozen=True)
 class A2Bound:
-    """``-bound <= A2_ij <= bound`` on the selected terms (inequality)."""
+    """``-bound <= A2_ij <= bound`` on the selected terms (inequality).
+
+    Give at most one of ``terms``, ``columns`` and ``rows`` (:func:`term_mask`); with
+    none, every term is bounded.
+
+    Parameters
+    ----------
+    bound : float
+        Largest allowed ``|A2_ij|``, >= 0 (0 is ``A2_ij = 0``).
+    terms : sequence of (int, int), optional
+        ``(row, column)`` pairs of the bounded terms.
+    columns : sequence of int, optional
+        Columns whose every term is bounded.
+    rows : sequence of int, optional
+        Rows whose every term is bounded.
+
+    Raises
+    ------
+    ValueError
+        A negative or NaN ``bound``, or a bad selection.
+    """
 
     bound: float
     terms: Sequence | None = None
@@ -454,7 +515,25 @@ class A2Bound:
         return f"A2Bound({self.bound:g})"
 
     def linear_rows(self, data: AeroData, table) -> LinearRows:
-        """One inequality ``|A2_ij| <= bound`` per selected term."""
+        """One inequality ``|A2_ij| <= bound`` per selected term.
+
+        Parameters
+        ----------
+        data : AeroData
+            The table being fitted.
+        table : ConstraintTable
+            Its resolved table constraints (:meth:`~msopt.constraints.Constraints.resolve`);
+            unused here.
+
+        Returns
+        -------
+        LinearRows
+
+        Raises
+        ------
+        ValueError
+            Terms outside the table.
+        """
         mask = term_mask(data, self.terms, self.columns, self.rows)
         jj, ii = np.nonzero(mask.T)
         n = ii.size
@@ -473,8 +552,7 @@ class HighFrequencyDamping:
     at frequencies above the table's; a fit may place one there, the table cannot tell.
     Its symptom is a state-space root unstable at a reduced frequency beyond ``k_max``
     (reported as such by :func:`msopt.flutter.statespace_flutter`), and this constraint
-    is its remedy. It costs accuracy inside the table (fighter m = 8, free roots:
-    eps_t 0.0283 -> 0.0363).
+    is its remedy. It costs some accuracy inside the table (a larger eps_t).
 
     Parameters
     ----------
@@ -520,6 +598,18 @@ class HighFrequencyDamping:
     def linear_rows(self, data: AeroData, table) -> LinearRows:
         """One inequality ``A1_ii <= limit`` per selected mode.
 
+        Parameters
+        ----------
+        data : AeroData
+            The table being fitted.
+        table : ConstraintTable
+            Its resolved table constraints (:meth:`~msopt.constraints.Constraints.resolve`);
+            unused here.
+
+        Returns
+        -------
+        LinearRows
+
         Raises
         ------
         ValueError
@@ -541,7 +631,20 @@ class HighFrequencyDamping:
 
 @dataclass(frozen=True)
 class RootBounds:
-    """Bounds ``lower <= r_j <= upper < 0`` on free roots (replaces ``root_bounds``)."""
+    """Bounds ``lower <= r_j <= upper < 0`` on free roots (replaces ``root_bounds``).
+
+    Parameters
+    ----------
+    lower : float
+        Lower bound of every free root (the most negative allowed), finite.
+    upper : float
+        Upper bound of every free root, ``lower < upper < 0`` (stable roots).
+
+    Raises
+    ------
+    ValueError
+        Bounds that are not finite or not ``lower < upper < 0``.
+    """
 
     lower: float
     upper: float
@@ -662,7 +765,18 @@ class FlutterPoint:
         object.__setattr__(self, "mode", phi)
 
     def k(self, b: float) -> float:
-        """The reduced frequency ``omega_f b / V_f``."""
+        """The reduced frequency ``omega_f b / V_f``.
+
+        Parameters
+        ----------
+        b : float
+            Reference semichord of the table (``AeroData.b``), units of the speed's
+            length.
+
+        Returns
+        -------
+        float
+        """
         return self.frequency * b / self.speed
 
     @property
@@ -673,6 +787,18 @@ class FlutterPoint:
         """``Q~_ss(ik_f) phi = Q_ss(ik_f) phi``: the real parts of the n_s rows, then the
         imaginary parts (:class:`~msopt.fit.linear.LinearRows`), with ``phi`` scaled to a
         largest entry of 1.
+
+        Parameters
+        ----------
+        data : AeroData
+            The table being fitted.
+        table : ConstraintTable
+            Its resolved table constraints (:meth:`~msopt.constraints.Constraints.resolve`):
+            a point at a tabulated k where they match every structural term is refused.
+
+        Returns
+        -------
+        LinearRows
 
         Raises
         ------
