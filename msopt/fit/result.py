@@ -154,29 +154,30 @@ _RECORDS = ("solver_status", "ipopt", "starts", "warm_start_eps", "extra_violati
 class StartRecord(Record):
     """One start of a joint NLP fit (:func:`~msopt.fit.fit_nlp`); reads as a mapping too.
 
-    Attributes
+    Parameters
     ----------
     start : int
         Index of the start (0: the given or default roots; then the seeded random ones).
-    initial_roots : tuple of float
+    initial_roots : sequence of float
+        The roots the start began from (stored as a tuple of float).
     warm_start_eps : float
         eps_t of the start's warm start as handed to Ipopt (ALS, refined by variable
         projection unless ``NLPSettings.varpro_max_iter = 0``).
     eps_total : float
         eps_t where Ipopt stopped (Eq. 30).
-    roots : tuple of float
-        The roots where Ipopt stopped.
+    roots : sequence of float
+        The roots where Ipopt stopped (stored as a tuple of float).
     status : str
-        Ipopt's return status.
+        Ipopt's return status (e.g. ``"Solve_Succeeded"``).
     success : bool
-        Ipopt converged (``Search_Direction_Becomes_Too_Small`` at the warm start counts:
-        no direction lowers eps_t there).
+        Ipopt converged at a feasible point (``Search_Direction_Becomes_Too_Small`` at
+        the warm start counts: no direction lowers eps_t there).
     iterations : int
         Ipopt iterations.
     constraint_violation : float
         Largest constraint violation where Ipopt stopped.
     time_s : float
-        Wall time of the start (ALS warm start and Ipopt).
+        Wall time of the start in seconds (warm start, variable projection and Ipopt).
     """
 
     start: int
@@ -204,16 +205,18 @@ class StartRecord(Record):
 class SolverStats(Record):
     """Ipopt's statistics of the start a joint NLP fit kept; reads as a mapping too.
 
-    Attributes
+    Parameters
     ----------
     status : str
-        Ipopt's return status.
+        Ipopt's return status in that start.
     iterations : int
+        Ipopt iterations in that start.
     objective : float
-        eps_t squared at the result.
+        eps_t squared (Eq. 30) at the result.
     constraint_violation : float
+        Largest constraint violation at the result.
     time_s : float
-        Wall time of that start (ALS warm start and Ipopt).
+        Wall time of that start in seconds (warm start, variable projection and Ipopt).
     """
 
     status: str
@@ -299,7 +302,17 @@ class FitResult(OptimizeResult):
         )
 
     def evaluate(self, k) -> np.ndarray:
-        """Approximation ``Q~(ik)`` at any reduced frequencies, shape (n, n_rows, n_cols)."""
+        """Approximation ``Q~(ik)`` at any reduced frequencies (:func:`evaluate_approximation`).
+
+        Parameters
+        ----------
+        k : float or array_like, shape (n,)
+            Reduced frequencies ``omega b / V``, any values (not only the tabulated ones).
+
+        Returns
+        -------
+        ndarray, shape (n, n_rows, n_cols), complex
+        """
         return evaluate_approximation(self.A0, self.A1, self.A2, self.D, self.E, self.R, k)
 
     def weighted_magnitudes(self) -> np.ndarray:
@@ -331,8 +344,19 @@ class FitResult(OptimizeResult):
         }
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the result (and the table it was fitted to) to an ``.npz`` file at exactly
-        ``path`` (no suffix is added); returns the path."""
+        """Write the result (and the table it was fitted to) to an ``.npz`` file.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file, written at exactly this name (no suffix is added) and replaced if
+            it exists.
+
+        Returns
+        -------
+        Path
+            ``path`` as a :class:`~pathlib.Path`.
+        """
         from ..io import aero_to_arrays
 
         path = Path(path)
@@ -359,10 +383,23 @@ class FitResult(OptimizeResult):
     def load(cls, path: str | os.PathLike) -> FitResult:
         """Read a result written by :meth:`save`.
 
+        Parameters
+        ----------
+        path : str or os.PathLike
+            A file written by :meth:`save`.
+
+        Returns
+        -------
+        FitResult
+            Every field :meth:`save` kept, the table ``data`` and the ``constraints``
+            included; ``ipopt`` and ``starts`` as :class:`SolverStats` and
+            :class:`StartRecord`.
+
         Raises
         ------
         ValueError
-            If the file is not a saved fit (a key is missing).
+            If the file cannot be read as ``.npz`` or is not a saved fit (a key is
+            missing).
         """
         from ..io import aero_from_arrays
 
