@@ -1,5 +1,5 @@
 """Joint minimum-state fit over D, E, A0, A1, A2 and (optionally) the roots R, posed as
-one CasADi NLP and solved by Ipopt (design section 7).
+one CasADi NLP and solved by Ipopt.
 
 The NLP is
 
@@ -13,9 +13,10 @@ subject to, as equality constraints ``g(x) = 0`` (not eliminated):
 
 * the data-match constraints of every term (Eq. 21-23: real part at k = 0 and
   ``k_f``, imaginary part at ``k_g``) and ``A2_ij = 0`` where asked;
-* the gauge ``||D_{:,p}||^2 = ||E_{p,:}||^2`` per root: ``D`` and ``E`` are fixed only
-  up to ``D S, S^-1 E`` for diagonal S (design section 4), so one scale per root is
-  fixed (the sign stays free, a discrete ambiguity that does not hinder Newton steps);
+* the gauge ``||D_{:,p}||^2 = ||E_{p,:}||^2`` per root: the lag term
+  ``D (s I - R)^-1 E s`` of Eq. 4 is unchanged by ``D S, S^-1 E`` for any invertible
+  diagonal S (it commutes with the diagonal R), so one scale per root is fixed (the
+  sign stays free, a discrete ambiguity that does not hinder Newton steps);
 * with free roots: bounds ``lo <= r_p <= hi < 0`` and the ordering with a minimum
   relative gap, ``r_{p+1} <= (1 + gap) r_p``, so that roots stay negative, distinct
   and sorted (nearest zero first);
