@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 
 __all__ = ["OptionError", "option", "check_options", "toml_schema", "from_table",
-           "add_arguments", "given_args", "field_default"]
+           "add_arguments", "given_args", "field_default", "int_range", "names"]
 
 
 class OptionError(ValueError):
@@ -47,7 +47,7 @@ class OptionError(ValueError):
 
 def option(default=MISSING, help: str = "", *, factory=MISSING, methods=None, aliases=(),
            file_aliases=(), cli=True, flag=None, metavar=None, least=None, above=None,
-           negatable=False, toml=None):
+           negatable=False, toml=None, parse=None):
     """A field of an option section.
 
     Parameters
@@ -78,11 +78,14 @@ def option(default=MISSING, help: str = "", *, factory=MISSING, methods=None, al
         An optional number that ``--no-NAME`` sets to None (a match point removed).
     toml : tuple of type, optional
         The TOML types accepted, where the annotation does not say (default: from it).
+    parse : callable, optional
+        The flag's value parser (default: from the annotation; :func:`int_range`,
+        :func:`names` for lists written other than as comma-separated numbers).
     """
     meta = {"help": help, "methods": methods, "aliases": tuple(aliases),
             "file_aliases": tuple(file_aliases), "cli": cli,
             "flag": flag, "metavar": metavar, "least": least, "above": above,
-            "negatable": negatable, "toml": toml}
+            "negatable": negatable, "toml": toml, "parse": parse}
     if factory is not MISSING:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
@@ -324,6 +327,43 @@ def _float_list(text: str) -> tuple[float, ...]:
                                          f"{text!r}") from None
 
 
+def int_range(text: str) -> tuple[int, ...]:
+    """A flag's integers.
+
+    Parameters
+    ----------
+    text : str
+        A range ``2:12`` (inclusive) or a list ``2,4,8``.
+
+    Returns
+    -------
+    tuple of int
+    """
+    try:
+        if ":" in text:
+            lo, hi = (int(x) for x in text.split(":"))
+            return tuple(range(lo, hi + 1))
+        return tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a range such as 2:12 or a list such as "
+                                         f"2,4,8, got {text!r}") from None
+
+
+def names(text: str) -> tuple[str, ...]:
+    """A flag's names.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated names.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
 def add_arguments(cls, parser, *, prefix: str, names=None, skip=()) -> None:
     """Add the flags of a section's fields to a parser (each defaulting to None, that is
     the field's default), read back by :func:`given_args`.
@@ -342,7 +382,8 @@ def add_arguments(cls, parser, *, prefix: str, names=None, skip=()) -> None:
         Fields not to add.
     """
     h = hints(cls)
-    for f in fields(cls):
+    own = vars(cls).get("__annotations__", {})
+    for f in sorted(fields(cls), key=lambda f: f.name not in own):  # own fields first
         meta = f.metadata
         if not meta.get("cli", True) or (names is not None and f.name not in names) \
                 or f.name in skip:
@@ -356,7 +397,9 @@ def add_arguments(cls, parser, *, prefix: str, names=None, skip=()) -> None:
         if meta.get("methods"):
             help_ = f"{'/'.join(meta['methods'])}: {help_}"
         kw = {"dest": prefix + f.name, "default": None, "help": help_}
-        if choices(t):
+        if meta.get("parse"):
+            kw["type"] = meta["parse"]
+        elif choices(t):
             kw["choices"] = choices(t)
         elif t is bool:
             kw["action"] = argparse.BooleanOptionalAction
@@ -376,7 +419,7 @@ def add_arguments(cls, parser, *, prefix: str, names=None, skip=()) -> None:
             parser.add_argument(*flags, **kw)
 
 
-# the value of a negatable option removed on the command line (--no-kf): None
+# the value of a negatable option removed on the command line (--no-kf): False
 _REMOVED = "__removed__"
 
 
@@ -395,11 +438,11 @@ def given_args(cls, args: argparse.Namespace, *, prefix: str) -> dict:
     Returns
     -------
     dict
-        ``--no-NAME`` gives None.
+        ``--no-NAME`` gives False (the option removed).
     """
     out = {}
     for f in fields(cls):
         v = getattr(args, prefix + f.name, None)
         if v is not None:
-            out[f.name] = None if isinstance(v, str) and v == _REMOVED else v
+            out[f.name] = False if isinstance(v, str) and v == _REMOVED else v
     return out

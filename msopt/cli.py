@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ._options import OptionError, add_arguments, flag_of, given_args
-from .sections import ConstraintsSection, WeightingSection
+from .sections import CompareSection, ConstraintsSection, WeightingSection
 from .spec import SWEPT, FitSpec, add_fit_arguments, spec_for
 from .spec import given_args as fit_given
 
@@ -97,20 +97,8 @@ def _compare_parser(sub, common) -> None:
         "compare", parents=[common],
         help="eps_t and time vs number of roots: Roger, ALS, NLP fixed and free roots",
     )
-    c.add_argument("--lags", type=_range, default=range(2, 13),
-                   help="range of root counts, e.g. 2:12 (inclusive) or 2,4,8 (default 2:12)")
-    c.add_argument("--target", type=float,
-                   help="report the fewest lag states reaching this eps_t, per method")
-    c.add_argument("--flutter", action="store_true",
-                   help="also the state-space flutter error of every fit against p-k on "
-                        "the table (the problem's structure, density and speed sweep)")
-    c.add_argument("--flutter-target", type=float,
-                   help="report the fewest lag states with flutter speed and frequency "
-                        "errors within this percentage, per method (implies --flutter)")
-    c.add_argument("--methods", default="roger,als,nlp_fixed,nlp_free",
-                   help="comma-separated subset of roger,als,nlp_fixed,nlp_free,"
-                        "nlp_preserve (the last: free roots keeping the p-k flutter points; "
-                        "needs --flutter)")
+    add_arguments(CompareSection, c.add_argument_group("the sweep ([compare] of a problem "
+                                                       "file)"), prefix="cmp_")
     add_fit_arguments(c.add_argument_group("solver settings of the fits"), skip=SWEPT)
     c.add_argument("--jobs", type=int, help="worker processes (default: CPUs)")
     c.add_argument("--quiet", action="store_true", help="no progress output on stderr")
@@ -253,9 +241,10 @@ def _flags(cls, msg: str) -> str:
 
     for f in sorted(fields(cls), key=lambda f: -len(f.name)):
         if f.metadata.get("cli", True):
-            msg = re.sub(rf"\b{cls.SECTION} {f.name}\b( = )?", flag_of(f) + " ", msg)
-    msg = msg.replace("method 'physical'", "--weighting physical")
-    return re.sub(r"applies to method (\w+)", r"applies to --method \1", msg).replace("  ", " ")
+            flag = flag_of(f)
+            msg = re.sub(rf"\b{cls.SECTION} {f.name}\b( = )?",
+                         lambda m, flag=flag: flag + (" " if m.group(1) else ""), msg)
+    return re.sub(r"applies to method (\w+)", r"applies to --method \1", msg)
 
 
 def _cmd_fit(args) -> int:
@@ -315,9 +304,10 @@ def _cmd_compare(args) -> int:
 
     problem = _load(args)
     cons = _constraints(args, problem)
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    cs = _section(CompareSection, args, "cmp_")
+    methods = list(cs.method_list)
     check = None
-    if args.flutter or args.flutter_target is not None:
+    if cs.flutter:
         from .compare import FlutterCheck
 
         if problem.structure is None or problem.rho is None or problem.velocities is None:
@@ -332,12 +322,13 @@ def _cmd_compare(args) -> int:
         except OptionError as exc:
             raise ValueError(_flags(FitSpec, str(exc))) from None
     res = compare(
-        problem.aero, lags=args.lags, constraints=cons, weighting=_weighting(args, problem),
-        target=args.target, methods=methods, fit=settings, jobs=args.jobs,
+        problem.aero, lags=list(cs.lags), constraints=cons,
+        weighting=_weighting(args, problem), target=cs.target, methods=methods,
+        fit=settings, jobs=args.jobs,
         callback=lambda i, n, rows: show(
             f"m = {rows[0]['m']} done ({i}/{n}): " + ", ".join(
                 f"{r['method']} {r['eps_total']:.4g}" for r in rows)),
-        flutter=check, flutter_target=args.flutter_target,
+        flutter=check, flutter_target=cs.flutter_target,
     )
     _progress_end(args.quiet)
     if args.json:
@@ -349,7 +340,7 @@ def _cmd_compare(args) -> int:
           f"states, time s)")
     print(f"{'m':>3} " + " ".join(f"{m:>26s}" for m in methods))
     by = {(r["m"], r["method"]): r for r in res.rows}
-    for m in args.lags:
+    for m in cs.lags:
         cells = []
         for mth in methods:
             r = by[(m, mth)]
@@ -363,20 +354,20 @@ def _cmd_compare(args) -> int:
         print(f"state-space flutter speed / frequency error (%) against p-k "
               f"(V = {b['speed']:.6g}, omega = {b['frequency_rad_s']:.5g} rad/s)")
         print(f"{'m':>3} " + " ".join(f"{m:>26s}" for m in methods))
-        for m in args.lags:
+        for m in cs.lags:
             cells = []
             for mth in methods:
                 r = by[(m, mth)]
                 cells.append("no flutter" if r["flutter_speed_pct"] is None else
                              f"{r['flutter_speed_pct']:+9.3f} / {r['flutter_frequency_pct']:+8.3f}")
             print(f"{m:3d} " + " ".join(f"{c:>26s}" for c in cells))
-        if args.flutter_target is not None:
+        if cs.flutter_target is not None:
             for mth, n in res.needed_flutter.items():
-                print(f"lag states for flutter errors within {args.flutter_target:g} %: "
+                print(f"lag states for flutter errors within {cs.flutter_target:g} %: "
                       f"{mth:12s} {n if n is not None else 'not reached'}")
-    if args.target is not None:
+    if cs.target is not None:
         for mth, n in res.needed.items():
-            print(f"lag states for eps_t <= {args.target:g}: {mth:10s} "
+            print(f"lag states for eps_t <= {cs.target:g}: {mth:10s} "
                   f"{n if n is not None else 'not reached'}")
     print(f"wall time {res.wall_time_s:.1f} s")
     return 0

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._options import OptionError, check_options, option
+from ._options import OptionError, check_options, int_range, names, option
 
 __all__ = ["DataSection", "FlightSection", "TermRow", "ColumnRow", "ConstraintsSection",
            "WeightingSection", "SensorRow", "ActuatorRow", "ControlSection",
@@ -289,10 +289,10 @@ class ConstraintsSection:
     SECTION = "constraints"
 
     k0: bool | None = option(None, "match the real part at k = 0 (Eq. 21)")
-    kf: float | None = option(None, "real-part match point (tabulated k)", toml=(int, float),
+    kf: float | None = option(None, "real-part match point (tabulated k)", toml=_MATCH,
                               negatable=True)
-    kg: float | None = option(None, "imaginary-part match point (tabulated k)",
-                              toml=(int, float), negatable=True)
+    kg: float | None = option(None, "imaginary-part match point (tabulated k)", toml=_MATCH,
+                              negatable=True)
     a2_zero: bool | None = option(None, "A2 = 0 on every term")
     gust_a2_zero: bool | None = option(None, "A2 = 0 on the gust columns (default yes)")
     k0_tol: float | None = option(None, "accept a first k <= this value as the k = 0 point "
@@ -384,11 +384,11 @@ class WeightingSection:
             for f in fields(self):
                 if f.name != "method" and getattr(self, f.name) is not None:
                     raise OptionError("weighting", f.name, (
-                        f"weighting {f.name} applies to method 'physical' only, not "
-                        f"{self.method!r}"))
+                        f"weighting {f.name} applies to weighting method = physical only, "
+                        f"not {self.method!r}"))
         elif self.velocity is None:
-            raise OptionError("weighting", "velocity", "[weighting] method = 'physical' "
-                              "needs velocity (the nominal stable speed of the weights)")
+            raise OptionError("weighting", "velocity", "weighting method = physical needs "
+                              "weighting velocity (a stable nominal speed of the weights)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -554,12 +554,21 @@ class CompareSection:
 
     SECTION = "compare"
 
-    lags: tuple[int, ...] = option(tuple(range(2, 13)), "root counts m")
-    target: float | None = option(None, "eps_t target", above=0)
+    lags: tuple[int, ...] = option(tuple(range(2, 13)), "root counts m: a range 2:12 "
+                                   "(inclusive) or a list 2,4,8", parse=int_range,
+                                   metavar="M")
+    target: float | None = option(None, "report the fewest lag states reaching this eps_t, "
+                                  "per method", above=0, metavar="EPS")
     methods: tuple[Literal["roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve"], ...] \
-        | None = option(None, "methods")
-    flutter: bool = option(False, "flutter check")
-    flutter_target: float | None = option(None, "flutter error target (%)", above=0)
+        | None = option(None, "comma-separated subset of roger, als, nlp_fixed, nlp_free, "
+                        "nlp_preserve (free roots keeping the p-k flutter points; needs the "
+                        "flutter check); default all, nlp_preserve with the flutter check",
+                        parse=names, metavar="M1,M2,...")
+    flutter: bool = option(False, "also the state-space flutter error of every fit against "
+                           "p-k on the table (the problem's structure, density and sweep)")
+    flutter_target: float | None = option(
+        None, "report the fewest lag states with flutter speed and frequency errors within "
+        "this percentage, per method (implies the flutter check)", above=0, metavar="PCT")
 
     def __post_init__(self) -> None:
         check_options(self)
@@ -570,6 +579,9 @@ class CompareSection:
                                                  f"{list(self.lags)}")
         if self.flutter_target is not None:
             object.__setattr__(self, "flutter", True)
+        if self.methods is not None and "nlp_preserve" in self.methods and not self.flutter:
+            raise OptionError("compare", "methods", "compare methods nlp_preserve needs the "
+                                                    "flutter check (compare flutter)")
 
     @property
     def method_list(self) -> tuple:
