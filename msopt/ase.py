@@ -54,8 +54,8 @@ from pathlib import Path
 import numpy as np
 
 from .aero import Structure, partition
+from .approximation import FitResult
 from .devices import SENSOR_KINDS, Actuator, Sensor, SensorKind
-from .fit.result import FitResult
 from .flight import FlightCondition, SpeedSweep
 
 # FlightCondition, SpeedSweep (msopt.flight), Sensor, SensorKind and Actuator

@@ -65,8 +65,8 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from ._records import Record
 from .aero import AeroData, Structure
+from .approximation import FitResult, slope_at_zero
 from .ase import ase_model, check_positive_definite
-from .fit.result import FitResult, slope_at_zero
 from .flight import FlightCondition, SpeedSweep
 from .interp import QInterpolator
 from .rigid import ANTISYMMETRIC_MOTIONS, SYMMETRIC_MOTIONS, motion_of, rigid_kinematics

@@ -259,8 +259,8 @@ def jones_approximation(data: AeroData, *, a: float = PARAMS["a"]):
     msopt.fit.FitResult
         ``method = "analytic"``.
     """
+    from msopt.approximation import finish_result
     from msopt.fit._common import prepare
-    from msopt.fit.result import finish_result
 
     if data.n_cols != 2:
         raise ValueError("jones_approximation needs the 2-DOF table without the gust column")

@@ -105,8 +105,8 @@ def _cycles(graph: dict) -> list:
 
 def test_the_walk_sees_the_imports():
     """The walk finds known edges (so that the absence of circles means something)."""
-    assert "msopt.fit.result" in GRAPH["msopt.flutter"]
-    assert "msopt.fit" in GRAPH["msopt.flutter"]  # the package __init__ runs first
+    assert "msopt.approximation" in GRAPH["msopt.flutter"]
+    assert "msopt.fit" in GRAPH["msopt.spec"]  # the package __init__ runs first
     assert "msopt.aero" in GRAPH["msopt.constraints"]
     assert "msopt.io" in GRAPH["msopt.sections"]  # a function-level import
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
@@ -115,6 +115,28 @@ def test_the_walk_sees_the_imports():
 def test_no_module_imports_a_module_that_imports_it_back():
     assert not GRAPH["msopt"] & {m for m in GRAPH if "msopt" in GRAPH[m]}
     assert _cycles(GRAPH) == []
+
+
+def _below(name: str) -> set:
+    """Every module that ``name`` imports, directly or through others."""
+    seen, todo = set(), [name]
+    while todo:
+        for m in GRAPH[todo.pop()] - seen:
+            seen.add(m)
+            todo.append(m)
+    return seen
+
+
+def test_the_analyses_do_not_depend_on_the_fit_engine():
+    """The fitted approximation, the table interpolation, the state-space model and both
+    flutter methods lie below the fit engine (which uses the interpolation for flutter
+    constraints) and below the settings and problem-file layers."""
+    above = {"msopt.fit", "msopt.spec", "msopt.sections", "msopt.problemfile", "msopt.build",
+             "msopt.cli", "msopt.compare"}
+    for name in ("msopt.approximation", "msopt.interp", "msopt.ase", "msopt.flutter"):
+        assert not _below(name) & above, (name, sorted(_below(name) & above))
+    assert "msopt.flutter" not in _below("msopt.fit")
+    assert "msopt.interp" in _below("msopt.fit")
 
 
 def _long_functions(path: pathlib.Path) -> list:

@@ -1,5 +1,13 @@
 """Rational approximations of tabulated aerodynamic forces."""
 
+from ..approximation import (
+    FitResult,
+    SolverStats,
+    StartRecord,
+    evaluate_approximation,
+    fit_errors,
+    slope_at_zero,
+)
 from ._common import check_roots, default_roots
 from .als import default_D, fit_als, initial_D
 from .custom import (
@@ -15,14 +23,6 @@ from .custom import (
 )
 from .linear import LinearRows
 from .nlp import default_root_bounds, fit_nlp, root_activity
-from .result import (
-    FitResult,
-    SolverStats,
-    StartRecord,
-    evaluate_approximation,
-    fit_errors,
-    slope_at_zero,
-)
 from .roger import fit_roger
 from .settings import NLPOptions, NLPSettings
 

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..aero import AeroData
+from ..approximation import FitResult, finish_result
 from ._common import check_size, pick_roots, prepare, single_threaded
 from ._terms import TermSystem, build_term_system
-from .result import FitResult, finish_result
 
 __all__ = ["fit_als", "default_D", "initial_D"]
 

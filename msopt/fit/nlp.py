@@ -40,6 +40,7 @@ import numpy as np
 
 from .._interrupt import ipopt_interruptible
 from ..aero import AeroData
+from ..approximation import FitResult, SolverStats, StartRecord, finish_result
 from ..constraints import ConstraintTable
 from ._common import check_roots, default_roots, prepare, single_threaded
 from ._rowcon import RowConstraints
@@ -53,7 +54,6 @@ from .custom import (
     linear_rows_of,
 )
 from .linear import LinearRows
-from .result import FitResult, SolverStats, StartRecord, finish_result
 from .settings import NLPSettings
 from .varpro import projected_coefficients, refine_lags, refine_lags_and_roots
 

@@ -7,9 +7,9 @@ import time
 import numpy as np
 
 from ..aero import AeroData
+from ..approximation import FitResult, finish_result
 from ._common import check_size, pick_roots, prepare, single_threaded
 from ._terms import build_term_system
-from .result import FitResult, finish_result
 
 __all__ = ["fit_roger"]
 

@@ -1,4 +1,10 @@
-"""The fit result: a rational approximation in minimum-state form, with its errors."""
+"""The fitted rational approximation (:class:`FitResult`, minimum-state form Eq. 4):
+evaluation, errors, constraint violations, save and load.
+
+It lies below both the fit engine (:mod:`msopt.fit`, which makes these results) and the
+analyses that use them (:mod:`msopt.ase`, :mod:`msopt.flutter`), so that neither depends
+on the other.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from .._records import Record
-from ..aero import AeroData
-from ..constraints import ConstraintTable
+from ._records import Record
+from .aero import AeroData
+from .constraints import ConstraintTable
 
 __all__ = ["FitResult", "StartRecord", "SolverStats", "evaluate_approximation", "fit_errors",
            "constraint_violations", "slope_at_zero"]
@@ -357,7 +363,7 @@ class FitResult(OptimizeResult):
         Path
             ``path`` as a :class:`~pathlib.Path`.
         """
-        from ..io import aero_to_arrays
+        from .io import aero_to_arrays
 
         path = Path(path)
         arrays = {name: np.asarray(self[name]) for name in _ARRAYS}
@@ -401,7 +407,7 @@ class FitResult(OptimizeResult):
             If the file cannot be read as ``.npz`` or is not a saved fit (a key is
             missing).
         """
-        from ..io import aero_from_arrays
+        from .io import aero_from_arrays
 
         path = Path(path)
         try:
