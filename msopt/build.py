@@ -625,7 +625,7 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
 
         progress("compare: Roger / ALS / NLP over the lag range")
         c = spec.compare
-        check = (FlutterCheck(p.structure, inputs.rho, velocities, baseline=pk) if c.flutter
+        check = (FlutterCheck(p.structure, inputs.sweep, baseline=pk) if c.flutter
                  else None)
         comparison = _step("compare", lambda: compare(
             aero, lags=list(c.lags), constraints=inputs.constraints,

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ._options import OptionError, add_arguments, flag_of, given_args
+from .flight import SpeedSweep
 from .sections import CompareSection, ConstraintsSection, WeightingSection
 from .spec import SWEPT, FitSpec, add_fit_arguments, spec_for
 from .spec import given_args as fit_given
@@ -313,7 +314,7 @@ def _cmd_compare(args) -> int:
         if problem.structure is None or problem.rho is None or problem.velocities is None:
             raise ValueError("--flutter needs a problem with structure, density and a "
                              "velocity sweep")
-        check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
+        check = FlutterCheck(problem.structure, problem.sweep)
     show = _progress(args.quiet, "msopt compare")
     settings = fit_given(args)
     for method in ("als", "nlp"):  # the flags' values checked, the errors naming them
@@ -386,7 +387,7 @@ def _cmd_roots(args) -> int:
         if problem.structure is None or problem.rho is None or problem.velocities is None:
             raise ValueError("--flutter needs a problem with structure, density and a "
                              "velocity sweep")
-        check = FlutterCheck(problem.structure, problem.rho, problem.velocities)
+        check = FlutterCheck(problem.structure, problem.sweep)
     settings = fit_given(args)
     try:
         spec_for(settings, "nlp")
@@ -481,14 +482,12 @@ def _cmd_flutter(args) -> int:
         raise ValueError("no velocities: give --velocities V1:V2:N (the source has none)")
     if rho is None:
         raise ValueError("no air density: give --rho (the source has none)")
-    if not (np.isfinite(rho) and rho > 0):
-        raise ValueError(f"--rho (air density) must be positive, got {rho!r}")
     if problem.structure is None:
         raise ValueError("the source has no structure (M, K): flutter needs it")
-    v = np.asarray(v, dtype=float)
-    if v.size < 2 or (v <= 0).any() or (np.diff(v) <= 0).any():
-        raise ValueError(f"--velocities must be at least 2 increasing positive speeds, got "
-                         f"{np.array2string(v, threshold=6)}")
+    try:
+        sweep = SpeedSweep(rho, v)
+    except (TypeError, ValueError) as exc:  # the sweep's own checks, named as flags
+        raise ValueError(f"--{exc}".replace("--rho must", "--rho (air density) must")) from None
     units = problem.aero.units
     show = _progress(args.quiet, "msopt flutter")
     extra = {}
@@ -497,7 +496,7 @@ def _cmd_flutter(args) -> int:
     if args.method == "pk":
         if args.model or args.fit_n_roots is not None:
             raise ValueError("--model and --lags apply to --method statespace")
-        res = pk_flutter(problem.aero, problem.structure, rho, v, units=units)
+        res = pk_flutter(problem.aero, problem.structure, sweep=sweep, units=units)
     else:
         if args.model:
             fit = FitResult.load(args.model)
@@ -512,7 +511,7 @@ def _cmd_flutter(args) -> int:
                 warnings.simplefilter("ignore", RuntimeWarning)
                 fit = run_fit(problem, spec)
             show(f"fit: eps_t {fit.eps_total:.5g} ({fit.solver_status})")
-        res = statespace_flutter(fit, problem.structure, rho=rho, velocities=v, units=units,
+        res = statespace_flutter(fit, problem.structure, sweep=sweep, units=units,
                                  callback=lambda i, n: show(f"state space: speed {i}/{n}")
                                  if i % 10 == 0 or i == n else None)
         _progress_end(args.quiet)

@@ -33,6 +33,7 @@ import numpy as np
 from ._records import Record
 from .aero import AeroData
 from .fit import default_roots
+from .flight import SpeedSweep
 from .problem import Problem
 from .spec import SWEPT, FitSpec, run_fit, settings_of, spec_for
 
@@ -49,18 +50,22 @@ class FlutterCheck:
     Parameters
     ----------
     structure : msopt.aero.Structure
-    rho : float
-    velocities : array_like
+        The structure of both flutter analyses.
+    sweep : SpeedSweep
         Speed sweep of both flutter analyses (constant density).
     baseline : FlutterResult, optional
-        The p-k result on the table for this structure, density and sweep when already
-        computed (``msopt build`` passes its own); default: computed by the sweep.
+        The p-k result on the table for this structure and sweep when already computed
+        (``msopt build`` passes its own); default: computed by the sweep.
     """
 
     structure: object
-    rho: float
-    velocities: object
+    sweep: SpeedSweep
     baseline: object = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.sweep, SpeedSweep):
+            raise TypeError(f"FlutterCheck.sweep must be a msopt.SpeedSweep, got "
+                            f"{type(self.sweep).__name__}")
 
 
 class SerialExecutor:
@@ -151,8 +156,7 @@ def _flutter_errors(res, check, baseline):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            ss = statespace_flutter(res, check.structure, rho=check.rho,
-                                    velocities=check.velocities)
+            ss = statespace_flutter(res, check.structure, sweep=check.sweep)
         e = compare_flutter(ss.first(), baseline)
     except ValueError as exc:  # unstable at the first speed inside the table's k range
         return {"flutter_speed_pct": None, "flutter_frequency_pct": None,
@@ -368,7 +372,7 @@ def _flutter_baseline(data: AeroData, flutter: FlutterCheck | None, methods):
 
     pk = flutter.baseline
     if pk is None:
-        pk = pk_flutter(data, flutter.structure, flutter.rho, flutter.velocities)
+        pk = pk_flutter(data, flutter.structure, sweep=flutter.sweep)
     baseline = pk.first()
     if baseline is None:
         raise ValueError("the flutter check has no p-k flutter point in its sweep")

@@ -332,22 +332,17 @@ def _point(V, q, omega, b, branch, name="", mechanism="flutter", rigid_share=0.0
 
 
 def _check_inputs(data, structure, rho, velocities):
+    """The speeds of a constant-density sweep, checked once (by :class:`SpeedSweep`)
+    with the structure against the table."""
     if structure is None:
         raise ValueError("flutter needs the structure (M, K): none given with the table")
     if rho is None:
         raise ValueError("flutter needs the air density rho: none given")
-    rho = float(rho)
-    if not np.isfinite(rho) or rho <= 0:
-        raise ValueError(f"rho (air density) must be positive, got {rho!r}")
+    sweep = SpeedSweep(rho, velocities)
     if structure.n_s != data.n_s:
         raise ValueError(f"structure has {structure.n_s} modes, the table n_s = {data.n_s}")
     check_positive_definite("M (generalized mass)", structure.M)
-    v = np.atleast_1d(np.asarray(velocities, dtype=float))
-    if v.size < 2 or (v <= 0).any() or not np.isfinite(v).all():
-        raise ValueError(f"velocities must be at least 2 positive values, got {v}")
-    if (np.diff(v) <= 0).any():
-        raise ValueError("velocities must be increasing")
-    return v
+    return sweep.velocities.copy()
 
 
 def _fine_grid(v: np.ndarray, max_step: float) -> tuple[np.ndarray, np.ndarray]:

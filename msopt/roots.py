@@ -313,8 +313,7 @@ def root_study(
     if flutter is not None:
         from .flutter import pk_flutter
 
-        pk = flutter.baseline or pk_flutter(data, flutter.structure, flutter.rho,
-                                            flutter.velocities)
+        pk = flutter.baseline or pk_flutter(data, flutter.structure, sweep=flutter.sweep)
         baseline = pk.first()
         if baseline is None:
             raise ValueError("the flutter check has no p-k flutter point in its sweep")

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import problems
-from msopt import AeroData
+from msopt import AeroData, SpeedSweep
 from msopt.compare import FlutterCheck, compare
 from msopt.fit import FlutterPoint, HighFrequencyDamping, PreserveFlutter, fit_nlp
 from msopt.flutter import QInterpolator, compare_flutter, pk_flutter, statespace_flutter
@@ -106,7 +106,8 @@ def test_compare_reports_the_lag_states_for_a_flutter_target():
     fewest lag states within 0.1 %; the flutter-preserving fit is exact at any m."""
     p = problems.load("typical_section")
     res = compare(p.aero, lags=[2, 3], methods=["als", "nlp_free", "nlp_preserve"], jobs=1,
-                  flutter=FlutterCheck(p.structure, p.rho, np.linspace(50.0, 250.0, 41)),
+                  flutter=FlutterCheck(p.structure,
+                                       SpeedSweep(p.rho, np.linspace(50.0, 250.0, 41))),
                   flutter_target=0.1)
     assert res.baseline["speed"] == pytest.approx(173.26, rel=1e-3)  # NASA TP-2015-218765
     for r in res.table("nlp_preserve"):
