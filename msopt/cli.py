@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._options import OptionError, add_arguments, flag_of, given_args
+from ._options import OptionError, add_arguments, flag_of, given_args, int_range
+from .compare import DEFAULT_LAGS
 from .flight import SpeedSweep
 from .sections import CompareSection, ConstraintsSection, WeightingSection
 from .spec import SWEPT, FitSpec, add_fit_arguments, spec_for
@@ -26,17 +27,6 @@ def _floats(text: str) -> list[float]:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         msg = f"expected comma-separated numbers, got {text!r}"
-        raise argparse.ArgumentTypeError(msg) from None
-
-
-def _range(text: str) -> list[int]:
-    try:
-        if ":" in text:
-            lo, hi = (int(x) for x in text.split(":"))
-            return list(range(lo, hi + 1))
-        return [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        msg = f"expected a range such as 2:12 or a list such as 2,4,8, got {text!r}"
         raise argparse.ArgumentTypeError(msg) from None
 
 
@@ -117,7 +107,7 @@ def _roots_parser(sub, common) -> None:
             "sensitivity d eps_t / d log(-r) per root."
         ),
     )
-    rt.add_argument("--lags", type=_range, default=range(2, 13),
+    rt.add_argument("--lags", type=int_range, default=DEFAULT_LAGS,
                     help="range of root counts, e.g. 2:12 (inclusive) or 2,4,8 (default 2:12)")
     rt.add_argument("--rules", default="geometric,paper,roger,quadratic",
                     help="comma-separated spacing rules (default all four)")

@@ -37,10 +37,12 @@ from .flight import SpeedSweep
 from .problem import Problem
 from .spec import SWEPT, FitSpec, run_fit, settings_of, spec_for
 
-__all__ = ["METHODS", "ComparisonResult", "ComparisonRow", "FlutterCheck", "compare",
-           "SerialExecutor"]
+__all__ = ["METHODS", "DEFAULT_LAGS", "ComparisonResult", "ComparisonRow", "FlutterCheck",
+           "compare", "SerialExecutor"]
 
 METHODS = ("roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve")
+# the root counts of a sweep (compare, root studies, [compare] of a problem file)
+DEFAULT_LAGS = tuple(range(2, 13))
 
 
 @dataclass(frozen=True)
@@ -413,7 +415,7 @@ def _needed_flutter(rows: list, methods, flutter_target: float | None) -> dict:
 def compare(
     data: AeroData | Problem,
     *,
-    lags: Sequence[int] = range(2, 13),
+    lags: Sequence[int] = DEFAULT_LAGS,
     constraints=None,
     weighting="normalized",
     target: float | None = None,

@@ -32,7 +32,7 @@ import numpy as np
 
 from ._records import Record
 from .aero import AeroData
-from .compare import FlutterCheck, _flutter_errors, run_per_m
+from .compare import DEFAULT_LAGS, FlutterCheck, _flutter_errors, run_per_m
 from .problem import Problem
 from .spec import SWEPT, run_fit, settings_of, spec_for
 
@@ -239,7 +239,7 @@ def _study_one(data, m, constraints, weighting, fit, rules, starts, seed, check,
 def root_study(
     data: AeroData | Problem,
     *,
-    lags: Sequence[int] = range(2, 13),
+    lags: Sequence[int] = DEFAULT_LAGS,
     rules: Sequence[str] = RULES,
     starts: int = 8,
     seed: int = 0,

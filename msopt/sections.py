@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 
 from ._options import OptionError, check_options, int_range, names, option
+from .compare import DEFAULT_LAGS, METHODS
 
 __all__ = ["DataSection", "FlightSection", "TermRow", "ColumnRow", "ConstraintsSection",
            "WeightingSection", "SensorRow", "ActuatorRow", "ControlSection",
@@ -554,16 +555,14 @@ class CompareSection:
 
     SECTION = "compare"
 
-    lags: tuple[int, ...] = option(tuple(range(2, 13)), "root counts m: a range 2:12 "
-                                   "(inclusive) or a list 2,4,8", parse=int_range,
-                                   metavar="M")
+    lags: tuple[int, ...] = option(DEFAULT_LAGS, "root counts m: a range 2:12 (inclusive) "
+                                   "or a list 2,4,8", parse=int_range, metavar="M")
     target: float | None = option(None, "report the fewest lag states reaching this eps_t, "
                                   "per method", above=0, metavar="EPS")
-    methods: tuple[Literal["roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve"], ...] \
-        | None = option(None, "comma-separated subset of roger, als, nlp_fixed, nlp_free, "
-                        "nlp_preserve (free roots keeping the p-k flutter points; needs the "
-                        "flutter check); default all, nlp_preserve with the flutter check",
-                        parse=names, metavar="M1,M2,...")
+    methods: tuple[str, ...] | None = option(
+        None, f"comma-separated subset of {', '.join(METHODS)} (nlp_preserve: free roots "
+        f"keeping the p-k flutter points; needs the flutter check); default all, "
+        f"nlp_preserve with the flutter check", parse=names, metavar="M1,M2,...")
     flutter: bool = option(False, "also the state-space flutter error of every fit against "
                            "p-k on the table (the problem's structure, density and sweep)")
     flutter_target: float | None = option(
@@ -579,6 +578,10 @@ class CompareSection:
                                                  f"{list(self.lags)}")
         if self.flutter_target is not None:
             object.__setattr__(self, "flutter", True)
+        bad = [m for m in self.methods or () if m not in METHODS]
+        if bad:
+            raise OptionError("compare", "methods", f"compare methods: unknown {bad} (one of "
+                                                    f"{', '.join(METHODS)})")
         if self.methods is not None and "nlp_preserve" in self.methods and not self.flutter:
             raise OptionError("compare", "methods", "compare methods nlp_preserve needs the "
                                                     "flutter check (compare flutter)")
@@ -589,8 +592,6 @@ class CompareSection:
         no flutter check)."""
         if self.methods is not None:
             return self.methods
-        from .compare import METHODS
-
         return tuple(m for m in METHODS if self.flutter or m != "nlp_preserve")
 
 
