@@ -97,10 +97,10 @@ def default_root_bounds(data: AeroData, table: ConstraintTable | None = None):
 # inequality constraints, and a barrier parameter that starts near its final value
 _WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "slack_bound_push": 1e-9,
                  "slack_bound_frac": 1e-9, "mu_init": 1e-9}
-# Ipopt's iterations from a projected optimum: it confirms one in 3 to 25 on the bundled
-# tables; where it cannot (nearly dependent constraints: the transport's flutter point at
-# k = 0.1508 beside its match point k_f = k_g = 0.15, steps of 21 cut to 1e-5 by the line
-# search, 3000 iterations and 336 s) the projected point is kept and the fit says why
+# Ipopt's iterations from a projected optimum: it confirms one in a few dozen at most;
+# where it cannot (nearly dependent constraints, e.g. a flutter point beside a match point
+# at almost the same k, whose line search then cuts every step) the projected point is
+# kept and the fit says why
 WARM_MAX_ITER = 60
 
 
@@ -408,13 +408,13 @@ class _Builder:
             }
             if warm:
                 # the interior point method starts on the active bounds and gap
-                # constraints it would otherwise push the roots off by 1 % (fighter
-                # m = 12: 23 iterations back to the same optimum instead of 3)
+                # constraints it would otherwise push the roots off by 1 %, and then
+                # needs many iterations back to the same optimum
                 opts.update({f"ipopt.{k}": v for k, v in _WARM_OPTIONS.items()})
             if self.n_x > 20000:
-                # MUMPS's automatic ordering picks one whose fill-in makes a factorization
-                # of a 100 x 100 x 20-k table 7x slower than QAMD's; below this size the
-                # automatic choice was the faster one on the bundled tables
+                # on large tables MUMPS's automatic ordering picks one whose fill-in makes
+                # a factorization several times slower than QAMD's; below this size the
+                # automatic choice is the faster one (benchmarks/bench_fit.py)
                 opts["ipopt.mumps_pivot_order"] = 6
             opts.update({f"ipopt.{k}": v for k, v in s.ipopt_options.items()})
             if warm:
@@ -978,8 +978,7 @@ def _ipopt(builder: _Builder, x0, scale: float, at_optimum: bool):
     stopped and its statistics (``solver.stats()``)."""
     solver = builder.solver(scale, warm=at_optimum)
     # at a projected optimum Ipopt solves in Jacobi-scaled variables; from an ALS
-    # start it stays in x (there the scaling made it slower: fighter m = 12, gap
-    # 0.35 from 200 projection steps, 3000 iterations against 1915)
+    # start it stays in x (there the scaling makes it slower)
     if at_optimum:
         sigma = builder.variable_scale(x0, scale)
         args = {"x0": x0 / sigma, "p": sigma, "lbx": builder.lbx / sigma,
@@ -1135,12 +1134,11 @@ def _projected_constrained(data, table, W, ws, max_iter, free, rc):
     """:func:`_projected` with linear extra constraints, met exactly at every step: the
     projection without them first, then its optimum continued into the constraints (a
     preserving fit is the free fit moved to the nearest point that keeps the flutter
-    points: HA145B m = 6 with both points, 1.26 s against the free fit's 0.39 s;
-    another continuation, from the ALS point, reaches lower optima on some tables,
-    HA145B m = 4 eps_t 0.2041 against 0.2375, and higher ones on others, m = 6 0.1064
-    against 0.1046, at two to four times the cost: seeded starts are the way to
-    search). The ALS point, which does not meet the constraints, is returned when the
-    continuation cannot start (e.g. more exact constraints on a row than lag states)."""
+    points; a continuation from the ALS point reaches lower optima on some tables and
+    higher ones on others at several times the cost, so seeded starts are the way to
+    search; README "Flutter-preserving fits" has the figures). The ALS point, which does
+    not meet the constraints, is returned when the continuation cannot start (e.g. more
+    exact constraints on a row than lag states)."""
     free_ws, _ = _projected(data, table, W, ws, max_iter, free)
     a = _constrained_from(data, table, W, free_ws.R, free_ws.E, free, rc, max_iter)
     if a is None:
