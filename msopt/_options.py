@@ -47,7 +47,7 @@ class OptionError(ValueError):
 
 def option(default=MISSING, help: str = "", *, factory=MISSING, methods=None, aliases=(),
            file_aliases=(), cli=True, flag=None, metavar=None, least=None, above=None,
-           negatable=False, toml=None, parse=None):
+           most=None, negatable=False, toml=None, parse=None):
     """A field of an option section.
 
     Parameters
@@ -74,6 +74,8 @@ def option(default=MISSING, help: str = "", *, factory=MISSING, methods=None, al
         Smallest allowed value (inclusive).
     above : float, optional
         The value must be greater than this.
+    most : float, optional
+        Largest allowed value (inclusive).
     negatable : bool
         An optional number that ``--no-NAME`` sets to None (a match point removed).
     toml : tuple of type, optional
@@ -84,7 +86,7 @@ def option(default=MISSING, help: str = "", *, factory=MISSING, methods=None, al
     """
     meta = {"help": help, "methods": methods, "aliases": tuple(aliases),
             "file_aliases": tuple(file_aliases), "cli": cli,
-            "flag": flag, "metavar": metavar, "least": least, "above": above,
+            "flag": flag, "metavar": metavar, "least": least, "above": above, "most": most,
             "negatable": negatable, "toml": toml, "parse": parse}
     if factory is not MISSING:
         return field(default_factory=factory, metadata=meta)
@@ -182,6 +184,10 @@ def _check_value(section: str, f, t, v):
         if above is not None and not v > above:
             raise OptionError(section, name, f"{_label(section, name)} must be {kind}> "
                                              f"{above:g}, got {v!r}")
+        most = meta.get("most")
+        if most is not None and not v <= most:
+            raise OptionError(section, name, f"{_label(section, name)} must be {kind}<= "
+                                             f"{most:g}, got {v!r}")
         return v
     if b is str:
         if not isinstance(v, str):

@@ -275,7 +275,7 @@ def _weighting(spec: BuildSpec, problem, rho, checked):
     w = spec.weighting
     if w.method != "physical":
         return w.method
-    from .weights import PhysicalWeighting, static_control_law
+    from .weights import static_control_law
 
     d = problem.aero
     law = sens = None
@@ -287,10 +287,7 @@ def _weighting(spec: BuildSpec, problem, rho, checked):
         law = static_control_law(spec.control.gains, actuators=checked["actuators"],
                                  sensor_kinds=[x.kind for x in checked["sensors"]],
                                  min_gain=w.min_gain)
-    pw = PhysicalWeighting(problem.structure, flight=FlightCondition(rho, w.velocity),
-                           sensors=sens, control_law=law, gust_points=w.gust_points,
-                           scale_length=w.scale_length,
-                           **({"floor": w.floor} if w.floor is not None else {}))
+    pw = w.weighting(problem.structure, rho, sensors=sens, control_law=law)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         pw.weights(d)  # fail here, in the "weights" step, on bad inputs (and kept)
@@ -628,10 +625,8 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
         check = (FlutterCheck(p.structure, inputs.sweep, baseline=pk) if c.flutter
                  else None)
         comparison = _step("compare", lambda: compare(
-            aero, lags=list(c.lags), constraints=inputs.constraints,
-            weighting=inputs.weighting, target=c.target,
-            methods=list(c.method_list), jobs=1, fit=spec.fit, flutter=check,
-            flutter_target=c.flutter_target,
+            aero, **c.options(), constraints=inputs.constraints,
+            weighting=inputs.weighting, jobs=1, fit=spec.fit, flutter=check,
             callback=lambda i, n, rows: progress(f"compare: m = {rows[0].m} ({i}/{n})")),
             progress)
     return {"frequency_response_error": fr_err, "statespace": ss, "comparison": comparison}

@@ -194,19 +194,14 @@ def _constraints(args, problem):
 
 def _weighting(args, problem):
     ws = _section(WeightingSection, args, "w_")
-    if ws.method != "physical":
-        return ws.method
-    from .weights import PhysicalWeighting
-
-    if problem.structure is None or problem.rho is None:
-        raise ValueError("--weighting physical needs a problem with structure (M, K) and rho")
-    d = problem.aero
-    if d.n_c or d.n_g:
+    if ws.method == "physical" and (problem.aero.n_c or problem.aero.n_g):
         raise ValueError("physical weighting of control or gust columns needs sensors, a "
                          "control law and gust response points: use msopt.weights."
                          "PhysicalWeighting from Python (or the [weighting] of msopt build)")
-    floor = {} if ws.floor is None else {"floor": ws.floor}
-    return PhysicalWeighting(problem.structure, rho=problem.rho, V=ws.velocity, **floor)
+    try:
+        return ws.weighting(problem.structure, problem.rho)
+    except OptionError as exc:
+        raise ValueError(_flags(WeightingSection, str(exc))) from None
 
 
 def _cmd_problems(args) -> int:
@@ -313,13 +308,12 @@ def _cmd_compare(args) -> int:
         except OptionError as exc:
             raise ValueError(_flags(FitSpec, str(exc))) from None
     res = compare(
-        problem.aero, lags=list(cs.lags), constraints=cons,
-        weighting=_weighting(args, problem), target=cs.target, methods=methods,
-        fit=settings, jobs=args.jobs,
+        problem.aero, **cs.options(), constraints=cons,
+        weighting=_weighting(args, problem), fit=settings, jobs=args.jobs,
         callback=lambda i, n, rows: show(
             f"m = {rows[0]['m']} done ({i}/{n}): " + ", ".join(
                 f"{r['method']} {r['eps_total']:.4g}" for r in rows)),
-        flutter=check, flutter_target=cs.flutter_target,
+        flutter=check,
     )
     _progress_end(args.quiet)
     if args.json:

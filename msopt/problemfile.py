@@ -62,20 +62,31 @@ def schema() -> tuple[dict, dict]:
 
 
 def _line_of(text: str, path: tuple) -> int | None:
-    """Line (1-based) where the last key of ``path`` is written, searched below its table."""
+    """Line (1-based) where the last key of ``path`` is written, searched below its table
+    (for a row of an array of tables, below that row's header)."""
     key = path[-1]
-    table = ".".join(str(p) for p in path[:-1] if not isinstance(p, int))
-    current = ""
+    names = [str(p) for p in path if not isinstance(p, int)]
+    ints = [p for p in path if isinstance(p, int)]
+    row = ints[-1] if ints else None
+    if isinstance(key, int):  # the row itself: its header
+        table, whole = ".".join(names), None
+    else:
+        table, whole = ".".join(names[:-1]), ".".join(names)
+    counts: dict = {}
+    current, at = "", None
     pat = re.compile(rf"^\s*{re.escape(str(key))}\s*=")
     for n, line in enumerate(text.splitlines(), 1):
         s = line.strip()
         m = re.match(r"^\[\[?\s*([^\]]+?)\s*\]\]?", s)
         if m:
             current = m.group(1)
-            if current == ".".join(str(p) for p in path if not isinstance(p, int)):
+            at = None
+            if s.startswith("[["):
+                at = counts[current] = counts.get(current, -1) + 1
+            if current == whole or (whole is None and current == table and at == row):
                 return n
             continue
-        if pat.match(line) and current == table:
+        if pat.match(line) and current == table and (row is None or at == row):
             return n
     return None
 

@@ -392,6 +392,40 @@ class WeightingSection:
                               "weighting velocity (a stable nominal speed of the weights)")
 
 
+    def weighting(self, structure, rho, *, sensors=None, control_law=None):
+        """The weighting of the fit: the method's name, or the physical weights
+        (:class:`~msopt.weights.PhysicalWeighting`, Eq. 33-49) at ``velocity``.
+
+        Parameters
+        ----------
+        structure : Structure or None
+            The structure (needed by physical weighting).
+        rho : float or None
+            Air density of the weights (needed by physical weighting).
+        sensors : sequence of array_like, optional
+            Physical weighting of control columns: the sensors' modal rows.
+        control_law : callable, optional
+            Physical weighting of control columns: the static law (Eq. 39).
+
+        Returns
+        -------
+        str or PhysicalWeighting
+        """
+        if self.method != "physical":
+            return self.method
+        from .flight import FlightCondition
+        from .weights import PhysicalWeighting
+
+        if structure is None or rho is None:
+            raise OptionError("weighting", "method", "weighting method = physical needs a "
+                              "problem with structure (M, K) and rho")
+        floor = {} if self.floor is None else {"floor": self.floor}
+        return PhysicalWeighting(structure, flight=FlightCondition(rho, self.velocity),
+                                 sensors=sensors, control_law=control_law,
+                                 gust_points=self.gust_points,
+                                 scale_length=self.scale_length, **floor)
+
+
 @dataclass(frozen=True, kw_only=True)
 class SensorRow:
     """One ``[[sensors]]`` row.
@@ -585,6 +619,13 @@ class CompareSection:
         if self.methods is not None and "nlp_preserve" in self.methods and not self.flutter:
             raise OptionError("compare", "methods", "compare methods nlp_preserve needs the "
                                                     "flutter check (compare flutter)")
+
+    def options(self) -> dict:
+        """The keyword arguments of :func:`msopt.compare.compare` this section sets:
+        ``lags``, ``target``, ``methods``, ``flutter_target`` (the flutter check itself
+        needs the structure and sweep: :class:`msopt.compare.FlutterCheck`)."""
+        return {"lags": list(self.lags), "target": self.target,
+                "methods": list(self.method_list), "flutter_target": self.flutter_target}
 
     @property
     def method_list(self) -> tuple:

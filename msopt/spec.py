@@ -28,7 +28,6 @@ import numpy as np
 from ._options import (
     OptionError,
     add_arguments,
-    check_options,
     field_default,
     flag_of,
     from_table,
@@ -120,7 +119,7 @@ class FitSpec(NLPOptions):
         if isinstance(self.preserve_flutter, bool):
             object.__setattr__(self, "preserve_flutter",
                                "all" if self.preserve_flutter else "none")
-        check_options(self)
+        super().__post_init__()  # every field's checks, NLPOptions' own included
         object.__setattr__(self, "extra", tuple(self.extra))
         if self.n_roots is not None and self.roots is not None:
             raise OptionError("fit", "roots", "give fit n_roots or fit roots, not both")
