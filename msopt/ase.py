@@ -105,8 +105,8 @@ class ASEModel:
 
     Made by :func:`ase_model` (Eq. 11-16); time is in the data's units (the Laplace
     variable ``s = s_bar V / b``). Below, ``n_x = 2 n_s + n_lag_states`` states,
-    ``n_u = 3 n_c + 2 n_g`` inputs (``+ n_s`` with generalized-force inputs) and
-    ``n_out`` outputs.
+    ``n_u = 3 n_c + 2 n_g`` inputs (``+ n_g`` gust accelerations when the fit has ``A2``
+    on its gust columns, ``+ n_s`` with generalized-force inputs) and ``n_out`` outputs.
 
     Parameters
     ----------
@@ -124,8 +124,10 @@ class ASEModel:
         states, Eq. 7).
     input_labels : tuple of str
         Name of each input, in order ``delta[<surface>]``, ``delta_dot[...]``,
-        ``delta_ddot[...]``, ``w[<gust>]``, ``w_dot[...]`` and, with generalized-force
-        inputs, ``f[<mode>]``.
+        ``delta_ddot[...]``, ``w[<gust>]``, ``w_dot[...]``, ``w_ddot[...]`` (when the fit
+        has ``A2`` on the gust columns: the gust term ``(rho b^2 / 2V) A_g2 w''`` of
+        the gust force ``q Q_g(s_bar) w / V``) and, with generalized-force inputs,
+        ``f[<mode>]``.
     output_labels : tuple of str
         Name of each output, in order ``xi[<mode>]`` (modal outputs), the sensors'
         names, then ``hinge[<row>]`` (the hinge-moment row labels).
@@ -214,12 +216,16 @@ class ASEModel:
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
         G = self.frequency_response(omega)
         n_c, n_g = self.n_c, self.n_g
-        n_f = G.shape[2] - 3 * n_c - 2 * n_g
+        n_gd = sum(u.startswith("w_ddot[") for u in self.input_labels)
+        n_f = G.shape[2] - 3 * n_c - 2 * n_g - n_gd
         w = omega[:, None]
         cols = [G[:, :, j] + 1j * w * G[:, :, n_c + j] - w**2 * G[:, :, 2 * n_c + j]
                 for j in range(n_c)]
-        cols += [G[:, :, 3 * n_c + j] + 1j * w * G[:, :, 3 * n_c + n_g + j] for j in range(n_g)]
-        cols += [G[:, :, 3 * n_c + 2 * n_g + j] for j in range(n_f)]
+        g0 = 3 * n_c
+        cols += [G[:, :, g0 + j] + 1j * w * G[:, :, g0 + n_g + j]
+                 - (w**2 * G[:, :, g0 + 2 * n_g + j] if j < n_gd else 0.0)
+                 for j in range(n_g)]
+        cols += [G[:, :, g0 + 2 * n_g + n_gd + j] for j in range(n_f)]
         return np.stack(cols, axis=2) if cols else np.zeros(G.shape[:2] + (0,), complex)
 
     def to_control(self):
@@ -300,13 +306,6 @@ def _check_fit(fit: FitResult, structure: Structure):
     if structure.n_s != d.n_s:
         raise ValueError(f"structure has {structure.n_s} modes but the fit has n_s = {d.n_s}")
     check_positive_definite("M (generalized mass)", structure.M)
-    if d.n_g:
-        g = np.asarray(fit.A2)[:, d.partition.g]
-        if np.abs(g).max() > 1e-12 * max(float(np.abs(fit.A2).max()), 1e-300):
-            raise ValueError(
-                "the fit has A2 != 0 on the gust columns (gust_a2_zero=False): the state-space "
-                "model has no w'' input to carry it (Eq. 11-12 with A_g2 = 0); fit with "
-                "Constraints(gust_a2_zero=True), the default")
     if d.n_c:
         if structure.Msc is None or structure.Msc.shape != (d.n_s, d.n_c):
             raise ValueError(
@@ -316,6 +315,16 @@ def _check_fit(fit: FitResult, structure: Structure):
             )
         if d.n_h and (structure.Mcc is None or structure.Mcc.shape != (d.n_c, d.n_c)):
             raise ValueError(f"hinge-moment rows need Mcc of shape ({d.n_c}, {d.n_c})")
+
+
+def _gust_ddot(fit: FitResult) -> int:
+    """The number of ``w''`` inputs: ``n_g`` when the fit has ``A2 != 0`` on its gust
+    columns (``gust_a2_zero=False``), else 0 (the paper's Eq. 11 has no ``w''``)."""
+    d = fit.data
+    if not d.n_g:
+        return 0
+    g = np.asarray(fit.A2)[:, d.partition.g]
+    return d.n_g if np.abs(g).max() > 1e-12 * max(float(np.abs(fit.A2).max()), 1e-300) else 0
 
 
 def _control_mass(structure: Structure, n_s: int, n_c: int) -> np.ndarray:
@@ -348,8 +357,9 @@ def _structural_terms(fit: FitResult, structure: Structure, flight: FlightCondit
 def _input_forces(fit: FitResult, structure: Structure, flight: FlightCondition,
                   force_inputs: bool) -> np.ndarray:
     """The input matrix of the structural equations, ``[K~_sc, B~_sc, -M~_sc, K~_sg,
-    B~_sg]`` (columns ``delta, delta', delta'', w, w'``), then ``I`` for the
-    generalized forces when ``force_inputs``."""
+    B~_sg]`` (columns ``delta, delta', delta'', w, w'``), ``M~_sg`` for ``w''`` when
+    the gust columns have ``A2`` (:func:`_gust_ddot`), then ``I`` for the generalized
+    forces when ``force_inputs``."""
     d = fit.data
     b = d.b
     rho, V, q = flight.rho, flight.V, flight.q
@@ -362,6 +372,8 @@ def _input_forces(fit: FitResult, structure: Structure, flight: FlightCondition,
         -(Msc - 0.5 * rho * b**2 * A2[s_, c_]),
         (q / V) * A0[s_, g_], 0.5 * rho * b * A1[s_, g_],
     ])
+    if _gust_ddot(fit):  # q A2 (b/V)^2 w'' / V
+        F_in = np.hstack([F_in, 0.5 * rho * b**2 / V * A2[s_, g_]])
     if force_inputs:
         F_in = np.hstack([F_in, np.eye(d.n_s)])
     return F_in
@@ -382,7 +394,7 @@ def _state_equation(fit: FitResult, structure: Structure, flight: FlightConditio
     Ds, Es = Dm[s_], Em[:, s_]
     # input matrices of the structural equation, columns [delta, delta', delta'', w, w']
     F_in = _input_forces(fit, structure, flight, force_inputs)
-    n_u = 3 * n_c + 2 * n_g + (n_s if force_inputs else 0)
+    n_u = 3 * n_c + 2 * n_g + _gust_ddot(fit) + (n_s if force_inputs else 0)
     Minv = np.linalg.inv(Mt)
     n_x = 2 * n_s + m
     A = np.zeros((n_x, n_x))
@@ -455,6 +467,7 @@ def _hinge_outputs(fit: FitResult, structure: Structure, flight: FlightCondition
     Jc = np.hstack([
         q * A0[h_, c_], 0.5 * rho * b * V * A1[h_, c_], -Mcc_t,
         (q / V) * A0[h_, g_], 0.5 * rho * b * A1[h_, g_],
+        0.5 * rho * b**2 / V * A2[h_, g_][:, :_gust_ddot(fit)],
         np.zeros((n_h, n_s if force_inputs else 0)),
     ]) - Mcs_t @ xi_dd_D
     labels = [f"hinge[{d.row_labels[n_s + i]}]" for i in range(n_h)]
@@ -476,6 +489,7 @@ def _signal_labels(fit: FitResult, m: int, force_inputs: bool) -> tuple[list, li
         + [f"delta_ddot[{cl[j]}]" for j in range(n_s, n_s + n_c)]
         + [f"w[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + n_g)]
         + [f"w_dot[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + n_g)]
+        + [f"w_ddot[{cl[j]}]" for j in range(n_s + n_c, n_s + n_c + _gust_ddot(fit))]
         + ([f"f[{cl[i]}]" for i in range(n_s)] if force_inputs else [])
     )
     return states, inputs
@@ -677,7 +691,7 @@ def closed_loop(model: ASEModel, actuators, controller, *, hinge_feedback=None):
                                      outputs=[hname], name=f"Th[{s}]"))
             terms.append(hname)
         sums.append(control.summing_junction(inputs=terms, output=cmd[j], name=f"sum[{s}]"))
-    gust_in = [u for u in model.input_labels if u.startswith(("w[", "w_dot["))]
+    gust_in = [u for u in model.input_labels if u.startswith(("w[", "w_dot[", "w_ddot["))]
     inputs = [f"delta_ext[{s}]" for s in surfaces] + gust_in
     return control.interconnect(blocks + sums, inplist=inputs, outlist=list(model.output_labels),
                                 inputs=inputs, outputs=list(model.output_labels),

@@ -11,8 +11,6 @@ from pathlib import Path
 import pytest
 
 import problems
-from msopt import Constraints
-from msopt.ase import FlightCondition, ase_model
 from msopt.fit import A2Bound, Custom, MatchAt, RootBounds, SlopeAtZero, fit_als, fit_nlp
 
 
@@ -81,13 +79,6 @@ def test_too_many_roots_for_the_table():
         fit_als(p.aero, lags=1000, constraints=p.constraints)
     r = run("fit", "ha145b", "--lags", "1000", "--method", "roger")
     assert r.returncode == 2 and "only 14 weighted equations" in r.stderr
-
-
-def test_gust_a2_is_refused_by_the_state_space_model():
-    p = problems.load("typical_section")
-    fit = fit_als(p.aero, lags=3, constraints=Constraints(gust_a2_zero=False))
-    with pytest.raises(ValueError, match="no w'' input"):
-        ase_model(fit, p.structure, FlightCondition(p.rho, 100.0))
 
 
 def test_constraints_at_a_root_bound_stay_feasible():

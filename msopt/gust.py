@@ -1,0 +1,593 @@
+"""Gust response of the state-space model and, as its check, of the table directly.
+
+Discrete gusts are the ``1 - cos`` gusts of CS-25.341(a):
+
+.. math::
+
+    w(s) = \\frac{U_{ds}}{2} \\left(1 - \\cos \\frac{\\pi s}{H}\\right), \\quad 0 \\le s
+    \\le 2 H, \\qquad U_{ds} = U_{ref} F_g (H / 107\\,\\mathrm{m})^{1/6}
+
+(``s`` the distance penetrated into the gust, ``H`` the gradient, 9 to 107 m; ``U_ref``
+the reference gust velocity in equivalent airspeed, 17.07 m/s at sea level falling
+linearly to 13.41 m/s at 4572 m and on to 6.36 m/s at 18288 m; ``F_g`` the flight
+profile alleviation factor). The gust enters the model as the paper's gust vector
+``{w, w'}`` (Eq. 11, 14, 16: the gust columns of the table per unit gust velocity at
+the gust reference point, as ``(q/V) Q_g w``).
+
+:func:`model_gust_response` integrates the model in time; :func:`table_gust_response`
+solves the same gust in the frequency domain with the tabulated forces interpolated in
+k (:class:`~msopt.interp.QInterpolator`, the p-k method's interpolation) and
+transforms back, so that the two share only the structure and the table. Continuous
+turbulence (von Karman or Dryden spectra) gives RMS values and the characteristic
+frequency ``N0`` of each output (:func:`turbulence_response`).
+
+Lengths, speeds and densities are in the data's units; the CS-25 figures (metres, m/s)
+are converted with ``metre`` (data length units per metre) and the density ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .flight import FlightCondition
+
+__all__ = ["reference_gust_velocity", "DiscreteGust", "design_gusts", "GustResponse",
+           "model_gust_response", "table_gust_response", "GustLoadRow",
+           "discrete_gust_loads", "von_karman_psd", "dryden_psd", "TurbulenceResponse",
+           "turbulence_response", "CS25_GRADIENTS_M"]
+
+CS25_GRADIENTS_M = (9.0, 107.0)
+"""The range of gust gradients H of CS-25.341(a)(3), metres."""
+
+
+def reference_gust_velocity(altitude_m: float) -> float:
+    """``U_ref`` of CS-25.341(a)(5)(i): equivalent airspeed, m/s.
+
+    Parameters
+    ----------
+    altitude_m : float
+        Pressure altitude, metres, 0 to 18288 (60 000 ft).
+
+    Returns
+    -------
+    float
+        17.07 m/s at sea level, linearly to 13.41 m/s at 4572 m (15 000 ft), then
+        linearly to 6.36 m/s at 18288 m.
+    """
+    h = float(altitude_m)
+    if not (np.isfinite(h) and 0.0 <= h <= 18288.0):
+        raise ValueError(f"altitude_m must be in [0, 18288] (CS-25.341(a)(5)), got {h!r}")
+    return float(np.interp(h, [0.0, 4572.0, 18288.0], [17.07, 13.41, 6.36]))
+
+
+@dataclass(frozen=True)
+class DiscreteGust:
+    """One ``1 - cos`` gust: ``w = U/2 (1 - cos(pi s / H))`` over ``0 <= s <= 2 H``.
+
+    Parameters
+    ----------
+    gradient : float
+        ``H``, the distance to the peak (data length unit).
+    amplitude : float
+        ``U_ds``, the peak true gust velocity (data velocity unit).
+    """
+
+    gradient: float
+    amplitude: float
+
+    def __post_init__(self) -> None:
+        for name in ("gradient", "amplitude"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"DiscreteGust.{name} must be positive, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    def duration(self, V: float) -> float:
+        """``2 H / V``: the time to cross the gust at speed ``V``.
+
+        Parameters
+        ----------
+        V : float
+            True airspeed.
+
+        Returns
+        -------
+        float
+        """
+        return 2.0 * self.gradient / float(V)
+
+    def velocity(self, t, V: float) -> tuple[np.ndarray, np.ndarray]:
+        """The gust velocity at the gust reference point and its time derivative.
+
+        Parameters
+        ----------
+        t : array_like
+            Times (the reference point enters the gust at ``t = 0``).
+        V : float
+            True airspeed.
+
+        Returns
+        -------
+        w, w_dot : ndarray
+        """
+        t = np.asarray(t, dtype=float)
+        a = np.pi * V / self.gradient
+        inside = (t >= 0.0) & (t <= self.duration(V))
+        w = np.where(inside, 0.5 * self.amplitude * (1.0 - np.cos(a * t)), 0.0)
+        w_dot = np.where(inside, 0.5 * self.amplitude * a * np.sin(a * t), 0.0)
+        return w, w_dot
+
+    def spectrum(self, omega, V: float) -> np.ndarray:
+        """The Fourier transform ``int w(t) exp(-i omega t) dt`` of :meth:`velocity`.
+
+        Parameters
+        ----------
+        omega : array_like
+            Circular frequencies.
+        V : float
+            True airspeed.
+
+        Returns
+        -------
+        ndarray, complex
+        """
+        om = np.asarray(omega, dtype=float)
+        T = self.duration(V)
+        a = 2.0 * np.pi / T  # the cosine's circular frequency
+        out = np.empty(om.shape, dtype=complex)
+        small = np.abs(om) < 1e-9 * a
+        out[small] = 0.5 * self.amplitude * T
+        w = om[~small]
+        e = np.exp(-1j * w * T) - 1.0  # a T = 2 pi: exp(-i (w -+ a) T) = exp(-i w T)
+        # int_0^T (1 - cos a t) e^{-i w t} dt, with cos a t = (e^{iat} + e^{-iat}) / 2
+        box = e / (-1j * w)
+        d = a - w
+        near = np.abs(d) < 1e-9 * a
+        first = np.where(near, T, e / (1j * np.where(near, 1.0, d)))  # its limit T at w = a
+        cos = 0.5 * (first + e / (-1j * (a + w)))
+        out[~small] = 0.5 * self.amplitude * (box - cos)
+        return out
+
+
+def design_gusts(gradients, *, altitude_m: float, density_ratio: float, Fg: float = 1.0,
+                 metre: float = 1.0) -> tuple[DiscreteGust, ...]:
+    """The CS-25.341(a) gusts of the given gradients.
+
+    Parameters
+    ----------
+    gradients : array_like
+        Gust gradients H, metres, each within 9 to 107 m.
+    altitude_m : float
+        Pressure altitude, metres (sets ``U_ref``, :func:`reference_gust_velocity`).
+    density_ratio : float
+        ``rho / rho_0`` of the flight condition: ``U_ds`` in true airspeed is the
+        equivalent one divided by its square root.
+    Fg : float
+        Flight profile alleviation factor, in (0, 1].
+    metre : float
+        Data length units per metre (1 for SI data, 1 / 0.0254 for inches).
+
+    Returns
+    -------
+    tuple of DiscreteGust
+        In the data's units.
+    """
+    H = np.atleast_1d(np.asarray(gradients, dtype=float))
+    lo, hi = CS25_GRADIENTS_M
+    if H.size == 0 or not np.isfinite(H).all() or (H < lo - 1e-9).any() or \
+            (H > hi + 1e-9).any():
+        raise ValueError(f"gradients must be within {lo:g} to {hi:g} m (CS-25.341(a)(3)), "
+                         f"got {H.tolist()}")
+    if not (np.isfinite(Fg) and 0.0 < Fg <= 1.0):
+        raise ValueError(f"Fg (flight profile alleviation factor) must be in (0, 1], got "
+                         f"{Fg!r}")
+    if not (np.isfinite(density_ratio) and density_ratio > 0):
+        raise ValueError(f"density_ratio must be positive, got {density_ratio!r}")
+    if not (np.isfinite(metre) and metre > 0):
+        raise ValueError(f"metre must be positive, got {metre!r}")
+    u_ref = reference_gust_velocity(altitude_m)
+    u_tas = u_ref * Fg * (H / hi) ** (1.0 / 6.0) / np.sqrt(density_ratio)
+    return tuple(DiscreteGust(gradient=h * metre, amplitude=u * metre)
+                 for h, u in zip(H, u_tas, strict=True))
+
+
+@dataclass(frozen=True)
+class GustResponse:
+    """Time histories of a gust response.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n_t,)
+        Times.
+    w : ndarray, shape (n_t,)
+        The gust velocity.
+    outputs : ndarray, shape (n_t, n_out)
+        The outputs.
+    labels : tuple of str
+        Their names.
+    """
+
+    t: np.ndarray
+    w: np.ndarray
+    outputs: np.ndarray
+    labels: tuple
+
+    def peaks(self) -> dict:
+        """Output name -> largest absolute value over the time history."""
+        return {name: float(np.abs(self.outputs[:, i]).max())
+                for i, name in enumerate(self.labels)}
+
+
+def _time_grid(gust: DiscreteGust, flight: FlightCondition, settle: float, dt: float):
+    n = int(np.ceil((gust.duration(flight.V) + settle) / dt)) + 1
+    return dt * np.arange(n)
+
+
+def _gust_inputs(model) -> tuple[int, int]:
+    """Columns of ``w`` and ``w'`` of the model's one gust."""
+    names = [u for u in model.input_labels if u.startswith("w[")]
+    if len(names) != 1:
+        raise ValueError(f"the model needs exactly one gust input, it has {len(names)}")
+    j = model.input_labels.index(names[0])
+    return j, model.input_labels.index("w_dot[" + names[0][2:])
+
+
+def model_gust_response(model, gust: DiscreteGust, *, settle: float, dt: float,
+                        outputs=None) -> GustResponse:
+    """The model's response to a discrete gust, integrated in time (first-order hold on
+    the inputs ``w``, ``w'``).
+
+    Parameters
+    ----------
+    model : ASEModel
+        A model with one gust column (:func:`msopt.ase.ase_model`).
+    gust : DiscreteGust
+        The gust.
+    settle : float
+        Time simulated after the gust has passed.
+    dt : float
+        Time step.
+    outputs : sequence of str, optional
+        The outputs to keep (default all).
+
+    Returns
+    -------
+    GustResponse
+    """
+    from scipy.signal import lsim
+
+    flight = model.flight
+    t = _time_grid(gust, flight, settle, dt)
+    j, j_dot = _gust_inputs(model)
+    w, w_dot = gust.velocity(t, flight.V)
+    u = np.zeros((t.size, len(model.input_labels)))
+    u[:, j], u[:, j_dot] = w, w_dot
+    names = list(model.output_labels) if outputs is None else list(outputs)
+    rows = [model.output_labels.index(n) for n in names]
+    _, y, _ = lsim((model.A, model.B, model.C[rows], model.D[rows]), u, t, interp=True)
+    return GustResponse(t=t, w=w, outputs=np.atleast_2d(y.T).T, labels=tuple(names))
+
+
+def _table_transfer(data, structure, flight, sensors, omega):
+    """Outputs per unit gust velocity from the table, ``(n_omega, n_out)``: at each
+    frequency ``(-omega^2 M + i omega B + K - q Q_ss(ik)) xi = (q / V) Q_sg(ik)`` with
+    ``Q_ss`` interpolated as by the p-k method (:class:`~msopt.interp.QInterpolator`)
+    and the gust column by a cubic spline in k; zero above the table's ``k_max``, where
+    the table says nothing."""
+    from scipy.interpolate import CubicSpline
+
+    from .interp import QInterpolator
+
+    n_s, V, q, b = data.n_s, flight.V, flight.q, data.b
+    j = data.n_s + data.n_c  # the gust column
+    Qss = QInterpolator(data)
+    g = np.asarray(data.Q)[:, :n_s, j]
+    g_re = CubicSpline(data.k, g.real, axis=0)
+    g_im = CubicSpline(data.k, g.imag, axis=0)
+    psi = np.array([s.psi for s in sensors])
+    order = {"displacement": 0, "velocity": 1, "acceleration": 2}
+    powers = np.array([order[s.kind] for s in sensors])
+    kmax = float(data.k[-1])
+    out = np.zeros((omega.size, len(sensors)), dtype=complex)
+    for i, w in enumerate(omega):
+        k = w * b / V
+        if k > kmax:
+            continue
+        C = -(w**2) * structure.M + 1j * w * structure.B + structure.K - q * Qss(k)
+        kk = max(k, float(data.k[0])) if data.k[0] > 0 and k < data.k[0] else k
+        f = (q / V) * (g_re(kk) + 1j * g_im(kk))
+        out[i] = (psi @ np.linalg.solve(C, f)) * (1j * w) ** powers
+    return out
+
+
+def _fft_grid(t: np.ndarray, dt: float, window: float | None) -> tuple[int, np.ndarray]:
+    """FFT length (at least twice the time grid and ``window`` long) and its
+    frequencies."""
+    n = max(2 * t.size, int(np.ceil((window or 0.0) / dt)))
+    n += n % 2
+    return n, 2.0 * np.pi * np.fft.rfftfreq(n, dt)
+
+
+def _static_limit(H: np.ndarray) -> np.ndarray:
+    """``H`` with its value at frequency 0 extrapolated (to second order) from the next
+    three: the rigid-body modes make the equations singular at 0, while the loads (and
+    the responses that are not rigid-body displacements) tend to a finite value."""
+    H = H.copy()
+    H[0] = 3.0 * H[1] - 3.0 * H[2] + H[3]
+    return H
+
+
+def _table_on_grid(data, structure, flight, sensors, omega) -> np.ndarray:
+    H = np.zeros((omega.size, len(sensors)), dtype=complex)
+    H[1:] = _table_transfer(data, structure, flight, sensors, omega[1:])
+    return _static_limit(H)
+
+
+def _from_spectrum(H, gust, flight, omega, n, t, dt):
+    W = gust.spectrum(omega, flight.V) / dt  # the DFT of the samples: w(t_j) ~ W / dt
+    return np.fft.irfft(H * W[:, None], n=n, axis=0)[: t.size]
+
+
+def table_gust_response(data, structure, flight: FlightCondition, gust: DiscreteGust,
+                        sensors, *, settle: float, dt: float,
+                        window: float | None = None) -> GustResponse:
+    """The response to a discrete gust from the table in the frequency domain: at each
+    frequency of the FFT grid the forced aeroelastic equations with the interpolated
+    ``Q(ik)`` (the structure, ``(q/V) Q_g`` the gust force), times the gust's spectrum,
+    transformed back.
+
+    Parameters
+    ----------
+    data : AeroData
+        The table (one gust column).
+    structure : Structure
+        ``M, B, K``.
+    flight : FlightCondition
+        Density and speed.
+    gust : DiscreteGust
+        The gust.
+    sensors : sequence of Sensor
+        The outputs (``psi . xi`` and its derivatives).
+    settle : float
+        Time after the gust has passed.
+    dt : float
+        Time step of the grid.
+    window : float, optional
+        Length of the periodic FFT window (zeros beyond the time grid): long enough for
+        the response to die out, or it folds back onto the start (lightly damped
+        rigid-body motions of a free aircraft take tens of seconds). Default twice the
+        time grid.
+
+    Returns
+    -------
+    GustResponse
+        On the same time grid as :func:`model_gust_response`.
+    """
+    if data.n_g != 1:
+        raise ValueError(f"table_gust_response needs one gust column, the table has "
+                         f"n_g = {data.n_g}")
+    t = _time_grid(gust, flight, settle, dt)
+    n, omega = _fft_grid(t, dt, window)
+    H = _table_on_grid(data, structure, flight, sensors, omega)
+    w, _ = gust.velocity(t, flight.V)
+    return GustResponse(t=t, w=w, outputs=_from_spectrum(H, gust, flight, omega, n, t, dt),
+                        labels=tuple(s.name for s in sensors))
+
+
+@dataclass(frozen=True)
+class GustLoadRow:
+    """The peak loads of one discrete gust.
+
+    Parameters
+    ----------
+    gradient : float
+        ``H`` (data length unit).
+    amplitude : float
+        ``U_ds`` (data velocity unit, true airspeed).
+    model : dict
+        Output name -> peak absolute value from the state-space model.
+    table : dict
+        Output name -> peak absolute value from the table's frequency-domain solution.
+    error_pct : dict
+        Output name -> ``100 (model / table - 1)``.
+    """
+
+    gradient: float
+    amplitude: float
+    model: dict
+    table: dict
+    error_pct: dict
+
+
+def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float,
+                        dt: float, window: float | None = None,
+                        executor=None) -> tuple[GustLoadRow, ...]:
+    """Peak loads of each gust from the model (time integration) and from the table
+    (frequency domain, the check), on one time grid.
+
+    Parameters
+    ----------
+    model : ASEModel
+        The model, with the sensors among its outputs (by name).
+    data : AeroData
+        The table the model was fitted to.
+    structure : Structure
+        ``M, B, K``.
+    gusts : sequence of DiscreteGust
+        The gusts (e.g. :func:`design_gusts`).
+    sensors : sequence of Sensor
+        The load outputs.
+    settle : float
+        Time after the longest gust has passed.
+    dt : float
+        Time step.
+    window : float, optional
+        FFT window of the table's solution (:func:`table_gust_response`).
+    executor : concurrent.futures.Executor, optional
+        Runs the model's time integrations (default: in turn, here).
+
+    Returns
+    -------
+    tuple of GustLoadRow
+        In the order of ``gusts``.
+    """
+    gusts = tuple(gusts)
+    flight = model.flight
+    longest = max(gusts, key=lambda g: g.duration(flight.V))
+    t = _time_grid(longest, flight, settle, dt)
+    names = [s.name for s in sensors]
+    settle_all = t[-1] - np.array([g.duration(flight.V) for g in gusts])
+    if executor is None:
+        runs = [model_gust_response(model, g, settle=float(s), dt=dt, outputs=names)
+                for g, s in zip(gusts, settle_all, strict=True)]
+    else:
+        futures = [executor.submit(model_gust_response, model, g, settle=float(s), dt=dt,
+                                   outputs=names)
+                   for g, s in zip(gusts, settle_all, strict=True)]
+        runs = [f.result() for f in futures]
+    n, omega = _fft_grid(t, dt, window)
+    H = _table_on_grid(data, structure, flight, sensors, omega)
+    rows = []
+    for g, run in zip(gusts, runs, strict=True):
+        y = _from_spectrum(H, g, flight, omega, n, t, dt)
+        tab = {nm: float(np.abs(y[:, i]).max()) for i, nm in enumerate(names)}
+        mod = run.peaks()
+        rows.append(GustLoadRow(gradient=g.gradient, amplitude=g.amplitude, model=mod,
+                                table=tab, error_pct={nm: 100.0 * (mod[nm] / tab[nm] - 1.0)
+                                                      for nm in names}))
+    return tuple(rows)
+
+
+def von_karman_psd(omega, V: float, L: float, sigma: float = 1.0) -> np.ndarray:
+    """One-sided von Karman spectrum of the vertical gust velocity, per rad/s:
+    ``int_0^inf Phi d omega = sigma^2``.
+
+    .. math::
+
+        \\Phi(\\omega) = \\sigma^2 \\frac{L}{\\pi V}
+        \\frac{1 + \\frac{8}{3} (1.339 L \\omega / V)^2}
+        {\\left[1 + (1.339 L \\omega / V)^2\\right]^{11/6}}
+
+    Parameters
+    ----------
+    omega : array_like
+        Circular frequencies, >= 0.
+    V : float
+        True airspeed.
+    L : float
+        Turbulence scale length (CS-25.341(b): 762 m).
+    sigma : float
+        RMS gust velocity.
+
+    Returns
+    -------
+    ndarray
+    """
+    x = 1.339 * L * np.asarray(omega, dtype=float) / V
+    return sigma**2 * L / (np.pi * V) * (1.0 + 8.0 / 3.0 * x**2) / (1.0 + x**2) ** (11 / 6)
+
+
+def dryden_psd(omega, V: float, L: float, sigma: float = 1.0) -> np.ndarray:
+    """One-sided Dryden spectrum of the vertical gust velocity, per rad/s
+    (``int_0^inf Phi d omega = sigma^2``).
+
+    .. math::
+
+        \\Phi(\\omega) = \\sigma^2 \\frac{L}{\\pi V}
+        \\frac{1 + 3 (L \\omega / V)^2}{\\left[1 + (L \\omega / V)^2\\right]^2}
+
+    Parameters
+    ----------
+    omega : array_like
+        Circular frequencies, >= 0.
+    V : float
+        True airspeed.
+    L : float
+        Turbulence scale length.
+    sigma : float
+        RMS gust velocity.
+
+    Returns
+    -------
+    ndarray
+    """
+    x = L * np.asarray(omega, dtype=float) / V
+    return sigma**2 * L / (np.pi * V) * (1.0 + 3.0 * x**2) / (1.0 + x**2) ** 2
+
+
+@dataclass(frozen=True)
+class TurbulenceResponse:
+    """RMS values and characteristic frequencies of outputs in continuous turbulence.
+
+    Parameters
+    ----------
+    labels : tuple of str
+        The outputs.
+    rms : ndarray, shape (n_out,)
+        RMS value per unit RMS gust velocity (``A-bar``).
+    n0 : ndarray, shape (n_out,)
+        Characteristic frequency ``N0`` (Hz): the zero-crossing rate of each output.
+    """
+
+    labels: tuple
+    rms: np.ndarray
+    n0: np.ndarray
+
+
+def _moments(H: np.ndarray, psd: np.ndarray, omega: np.ndarray) -> tuple:
+    S = np.abs(H) ** 2 * psd[:, None]
+    h = 0.5 * np.diff(omega)[:, None]
+
+    def trapezoid(f):
+        return np.sum(h * (f[1:] + f[:-1]), axis=0)
+
+    m0 = trapezoid(S)
+    m2 = trapezoid(S * omega[:, None] ** 2)
+    return np.sqrt(m0), np.sqrt(m2 / m0) / (2.0 * np.pi)
+
+
+def turbulence_response(omega, psd, *, model=None, table=None) -> dict:
+    """RMS (per unit RMS gust velocity) and ``N0`` of outputs in continuous turbulence,
+    from the model's frequency response and, as the check, from the table.
+
+    Parameters
+    ----------
+    omega : array_like, shape (n_omega,)
+        Increasing frequencies of the integration (trapezoidal rule), from 0 to where
+        the spectrum times the response is negligible (the table's solution is zero
+        above its ``k_max``; compare the two within it).
+    psd : array_like, shape (n_omega,)
+        One-sided gust spectrum at ``omega`` with unit variance (e.g.
+        :func:`von_karman_psd`).
+    model : (ASEModel, sequence of str), optional
+        The model and the names of its outputs.
+    table : (AeroData, Structure, FlightCondition, sequence of Sensor), optional
+        The table's direct solution and the outputs.
+
+    Returns
+    -------
+    dict
+        ``"model"`` and/or ``"table"``: :class:`TurbulenceResponse`.
+    """
+    omega = np.asarray(omega, dtype=float)
+    psd = np.asarray(psd, dtype=float)
+    if omega.size < 4 or omega[0] != 0.0 or (np.diff(omega) <= 0).any():
+        raise ValueError("omega must start at 0 and increase, with at least 4 frequencies")
+    out = {}
+    if model is not None:
+        m, names = model
+        _gust_inputs(m)
+        rows = [m.output_labels.index(n) for n in names]
+        H = np.zeros((omega.size, len(rows)), dtype=complex)
+        H[1:] = m.signal_response(omega[1:])[:, rows, m.n_c]  # per unit w (w' = i omega w)
+        rms, n0 = _moments(_static_limit(H), psd, omega)
+        out["model"] = TurbulenceResponse(labels=tuple(names), rms=rms, n0=n0)
+    if table is not None:
+        data, structure, flight, sensors = table
+        H = _table_on_grid(data, structure, flight, sensors, omega)
+        rms, n0 = _moments(H, psd, omega)
+        out["table"] = TurbulenceResponse(labels=tuple(s.name for s in sensors), rms=rms,
+                                          n0=n0)
+    return out
