@@ -80,7 +80,7 @@ from ._cache import load_cached, rebuild_main
 __all__ = [
     "PARAMS", "K_TABLE", "SURFACES", "RIGID", "Section", "frame_axes", "frame_shape",
     "frame_element", "rigid_link", "assemble", "Airframe", "airframe", "Modes", "modes",
-    "mirror_operator", "quad_panels",
+    "mirror_operator", "quad_panels", "monitor_stations",
     "aerogrid", "panel_shapes", "generalized_forces", "build", "load",
 ]
 
@@ -856,6 +856,55 @@ def _semichord(params):
     lam = ct / cr
     mac = 2.0 / 3.0 * cr * (1 + lam + lam**2) / (1 + lam)
     return 0.5 * mac
+
+
+def _station_rows(md: Modes, comp: str, y_from: float) -> dict:
+    """Modal internal loads (per unit generalized coordinate) at the inboard end of the
+    first element of ``comp``'s beam that starts at or outboard of span ``y_from``, by
+    the mode-displacement method: the element's end forces ``K_e u_e`` in its local axes
+    (:func:`frame_axes`: x outboard along the beam, z up), which the inboard structure
+    applies to it: bending moment about local y (positive for up-bending), the upward
+    shear and the torsion about local x (positive nose-up on the right side)."""
+    af = md.airframe
+    chain, axis, _ = af.beams[comp]
+    i, j, zh = next(e for e in chain if af.nodes[e[0]][axis] >= y_from - 1e-9)
+    section = next(e[2] for e in af.elements if e[0] == i and e[1] == j)
+    x1, x2 = af.nodes[i], af.nodes[j]
+    K_e, _ = frame_element(x1, x2, section, z_hint=zh)
+    Lam = np.kron(np.eye(4), frame_axes(x1, x2, zh))
+    dofs = np.r_[6 * i : 6 * i + 6, 6 * j : 6 * j + 6]
+    f = Lam @ K_e @ md.Phi[dofs]  # local end forces of every mode
+    return {"bending": f[4], "shear": -f[2], "torsion": -f[3]}
+
+
+def monitor_stations(md: Modes | None = None, params: dict = PARAMS) -> tuple:
+    """Load outputs of the transport (mode-displacement method, SI: N m and N): the
+    right wing at the side of the fuselage (y = fus_radius) and the right tail-plane at
+    its root, as displacement-kind :class:`msopt.devices.Sensor` rows over the 20 modes
+    (rigid-body modes carry no internal load: their entries are zero).
+
+    Parameters
+    ----------
+    md : Modes, optional
+        The modes (default :func:`modes` of ``params``).
+    params : dict
+        The airframe parameters.
+
+    Returns
+    -------
+    tuple of Sensor
+        ``wing_root_bending``, ``wing_root_shear``, ``wing_root_torsion``,
+        ``tail_root_bending``.
+    """
+    from msopt.devices import Sensor
+
+    md = modes(params) if md is None else md
+    wing = _station_rows(md, "wing_R", params["fus_radius"])
+    tail = _station_rows(md, "ht_R", 0.0)
+    return (Sensor("wing_root_bending", wing["bending"]),
+            Sensor("wing_root_shear", wing["shear"]),
+            Sensor("wing_root_torsion", wing["torsion"]),
+            Sensor("tail_root_bending", tail["bending"]))
 
 
 def generalized_forces(k, params: dict = PARAMS, *, md: Modes | None = None,
