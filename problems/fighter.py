@@ -22,11 +22,16 @@ mass. Aerodynamics: the wing only (no fuselage or tail panels), doublet lattice
 Rigid-body modes: plunge, and pitch about the centre of gravity (mass-orthonormal;
 the eigen-solver's zero-frequency pair is an arbitrary mix of the two). Units SI
 (m, kg, s); rho = 0.7 kg/m^3 (about 5 km).
+
+Load outputs (:func:`monitor_stations`, mode-displacement method): the wing-root
+bending moment, shear and torsion at y = 0 and the vertical acceleration of the centre
+of gravity. The structural model has no tail surface, hence no tail-root station.
 """
 
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,9 +42,10 @@ from msopt.constraints import Constraints
 from msopt.problem import Problem
 
 from ._cache import load_cached, rebuild_main
-from .goland import _aerogrid, assemble_beam, mirror_xz, modes_interpolator
+from .goland import _aerogrid, _element, assemble_beam, mirror_xz, modes_interpolator
 
-__all__ = ["PARAMS", "K_PAPER", "modes", "build", "load"]
+__all__ = ["PARAMS", "K_PAPER", "Modes", "nodal_modes", "modes", "monitor_stations",
+           "build", "load"]
 
 K_PAPER = np.array([0.0, 0.1, 0.3, 0.6, 1.0, 1.3, 1.6, 2.0, 2.3, 2.5])
 
@@ -51,8 +57,59 @@ PARAMS = {
 }
 
 
-def modes(params: dict = PARAMS):
-    """Free-free modes: frequencies (rad/s, the first two zero) and ``modes_at(y)``."""
+@dataclass(frozen=True)
+class Modes:
+    """Free-free modes of the fighter's half model, with their nodal DOFs.
+
+    Attributes
+    ----------
+    omega : ndarray (n_modes,)
+        rad/s; exactly 0 for plunge and pitch.
+    Phi : ndarray (3 (n_el + 1), n_modes)
+        Wing-beam DOFs of every mode (unit generalized mass), node 0 (the root, y = 0)
+        to node ``n_el`` (the tip): per node the plunge h (m, positive down), its slope
+        dh/dy and the twist theta (rad, nose up) about the elastic axis.
+    V : ndarray (n_q, n_modes)
+        The same modes in the reduced coordinates: the fuselage plunge h_f (down, at the
+        fuselage's centre of gravity), its pitch theta_f (nose up), then the wing nodes
+        1 to ``n_el``; ``Phi = T @ V``.
+    T : ndarray (3 (n_el + 1), n_q)
+        Wing-beam DOFs from the reduced coordinates (the root clamped to the fuselage).
+    K, M : ndarray (n_q, n_q)
+        Stiffness and mass of the half model in the reduced coordinates.
+    mass : float
+        Mass of the half model (kg).
+    x_cg : float
+        Chordwise position of the aircraft's centre of gravity (m, aft from the wing's
+        leading edge, the origin of x), from the mass matrix.
+    labels : tuple of str
+    """
+
+    omega: np.ndarray
+    Phi: np.ndarray
+    V: np.ndarray
+    T: np.ndarray
+    K: np.ndarray
+    M: np.ndarray
+    mass: float
+    x_cg: float
+    labels: tuple
+
+
+def nodal_modes(params: dict = PARAMS) -> Modes:
+    """Free-free modes with their nodal DOFs (see the module docstring).
+
+    Parameters
+    ----------
+    params : dict
+        The model's parameters (:data:`PARAMS`).
+
+    Returns
+    -------
+    Modes
+        The first ``params["n_modes"]`` modes: plunge, pitch, then the elastic modes
+        (sign: positive plunge h, i.e. down, at the wing tip).
+    """
     p = params
     n = p["n_el"]
     c = p["chord"]
@@ -95,13 +152,96 @@ def modes(params: dict = PARAMS):
     e2 = u2 - (e1 @ M @ u2) * e1
     e2 /= np.sqrt(e2 @ M @ e2)
     V[:, 0], V[:, 1] = e1, e2
-    Phi = T @ V[:, :nm]
+    V = V[:, :nm]
+    Phi = T @ V
     for j in range(2, nm):
         if Phi[-3, j] < 0:
             Phi[:, j] *= -1
+            V[:, j] *= -1
     w2 = np.maximum(w2[:nm], 0.0)
     w2[:2] = 0.0  # rigid plunge and pitch (round-off)
-    return np.sqrt(w2), modes_interpolator(Phi, n, p["span"])
+    mass = float(u1 @ M @ u1)
+    # the down-displacement of the mass centre under the pitch about the fuselage's
+    # centre of gravity is (x_cg - fus_cg_x) per unit theta_f
+    x_cg = p["fus_cg_x"] + float(u1 @ M @ u2) / mass
+    return Modes(omega=np.sqrt(w2), Phi=Phi, V=V, T=T, K=K, M=M, mass=mass, x_cg=x_cg,
+                 labels=_labels(nm))
+
+
+def modes(params: dict = PARAMS):
+    """Free-free modes: frequencies (rad/s, the first two zero) and ``modes_at(y)``
+    (:func:`nodal_modes` has the nodal DOFs)."""
+    md = nodal_modes(params)
+    return md.omega, modes_interpolator(md.Phi, params["n_el"], params["span"])
+
+
+def _station_rows(md: Modes, params: dict) -> dict:
+    """Modal internal loads (per unit generalized coordinate) at the wing root (y = 0)
+    by the mode-displacement method: the end forces ``K_e u_e`` at node 0 of the first
+    beam element (``problems.goland``'s element, DOFs (h, dh/dy, theta) at its two
+    nodes, h down), which the fuselage applies to the wing: the moment conjugate to
+    dh/dy is the up-bending moment, the force along h (down) the upward shear of the
+    outboard wing, and the torque conjugate to theta (nose up) is minus the nose-up
+    torsion of the outboard wing's loads."""
+    p = params
+    c = p["chord"]
+    S = p["m"] * (p["cg"] - p["ea"]) * c
+    K_e, _ = _element(p["span"] / p["n_el"], p["EI"], p["GJ"], p["m"], S, p["I_alpha"])
+    f = K_e @ md.Phi[:6]  # root element: nodes 0 and 1
+    return {"bending": f[1], "shear": f[0], "torsion": -f[2]}
+
+
+def monitor_stations(md: Modes | None = None, params: dict = PARAMS) -> tuple:
+    """Load and acceleration outputs of the fighter, as :class:`msopt.devices.Sensor`
+    rows over the modes of ``md`` (12 by default), per unit generalized coordinate of
+    the half model (SI).
+
+    The loads are those of the (right, y >= 0) wing at its root, y = 0, where it is
+    clamped to the rigid fuselage (the model has no fuselage width and no tail surface,
+    so there is no tail-root station), by the mode-displacement method: the end forces
+    ``K_e u_e`` of the first beam element, which the fuselage applies to the wing.
+    Rigid-body modes carry no internal load (their entries are round-off).
+
+    Parameters
+    ----------
+    md : Modes, optional
+        The modes (default :func:`nodal_modes` of ``params``).
+    params : dict
+        The parameters ``md`` was computed from (the root element's stiffness).
+
+    Returns
+    -------
+    tuple of Sensor
+        * ``wing_root_bending`` (N m, displacement kind): positive for up-bending (the
+          moment of an upward load outboard of the root);
+        * ``wing_root_shear`` (N, displacement kind): positive for a net upward load on
+          the wing outboard of the root;
+        * ``wing_root_torsion`` (N m, displacement kind): about the elastic axis,
+          positive nose up (the moment about +y of the loads outboard of the root);
+        * ``cg_acceleration`` (m/s^2 per unit generalized acceleration, acceleration
+          kind): the upward acceleration of the aircraft's centre of gravity. Only the
+          plunge mode moves it: its entry is the plunge mode's upward translation,
+          ``-1 / sqrt(mass)`` (the plunge coordinate is positive down); pitch is about
+          the centre of gravity (Gram-Schmidt against plunge) and the elastic modes are
+          mass-orthogonal to the rigid motions, so their entries are zero (measured: the
+          mass-weighted vertical displacements of those modes are below 2e-9 of the
+          plunge mode's, the eigen-solver's accuracy on its zero-frequency pair). This
+          is the motion of the mass centre, not the reading of an accelerometer at a
+          material point, which the elastic modes move too.
+    """
+    from msopt.devices import Sensor
+
+    md = nodal_modes(params) if md is None else md
+    wing = _station_rows(md, params)
+    # the plunge mode's rigid motion at the centre of gravity: h_f + (x_cg - fus_cg_x)
+    # theta_f (down) per unit coordinate
+    plunge = md.labels.index("plunge")
+    cg = np.zeros(md.Phi.shape[1])
+    cg[plunge] = -(md.V[0, plunge] + (md.x_cg - params["fus_cg_x"]) * md.V[1, plunge])
+    return (Sensor("wing_root_bending", wing["bending"]),
+            Sensor("wing_root_shear", wing["shear"]),
+            Sensor("wing_root_torsion", wing["torsion"]),
+            Sensor("cg_acceleration", cg, "acceleration"))
 
 
 def _grid(params):

@@ -1,5 +1,7 @@
 """Bundled problems: the data are what their sources say."""
 
+import importlib
+
 import numpy as np
 import pytest
 from conftest import section_pk_damping
@@ -291,3 +293,94 @@ def test_fighter_lift_slope_from_the_k0_table():
           f"Helmbold (PG) {helmbold:.4f}")
     assert cla_table == pytest.approx(cla_panel, rel=1e-9)
     assert cla_table == pytest.approx(helmbold, rel=0.06)
+
+
+# ---- monitor stations (mode-displacement loads, c.g. acceleration) -------------------
+
+@pytest.fixture(scope="module")
+def fighter_md():
+    from problems import fighter
+
+    return fighter.nodal_modes()
+
+
+def _stations(name, md):
+    mod = importlib.import_module(f"problems.{name}")
+    return mod.monitor_stations(md)
+
+
+STATION_NAMES = {
+    "fighter": ("wing_root_bending", "wing_root_shear", "wing_root_torsion", "cg_acceleration"),
+}
+
+
+@pytest.mark.parametrize("name, n_rigid", [("fighter", 2)])
+def test_monitor_stations_rigid_modes_carry_no_internal_load(name, n_rigid, request):
+    """The mode-displacement loads are K_e u_e, and a rigid motion is in the null space of
+    every element stiffness: the rigid-body entries are round-off of sums of terms of the
+    size of the elastic ones (measured: below 7e-15 of the largest elastic entry)."""
+    md = request.getfixturevalue(f"{name}_md")
+    rows = _stations(name, md)
+    assert tuple(s.name for s in rows) == STATION_NAMES[name]
+    assert [s.kind for s in rows] == ["displacement"] * (len(rows) - 1) + ["acceleration"]
+    for s in rows[:-1]:
+        assert s.psi.shape == (md.Phi.shape[1],)
+        elastic = np.abs(s.psi[n_rigid:]).max()
+        assert elastic > 0 and np.abs(s.psi[:n_rigid]).max() < 1e-9 * elastic, s.name
+
+
+def test_fighter_root_loads_of_a_static_force_by_modal_expansion():
+    """Static check of the station, its geometry and its signs: the wing clamped to the
+    fuselage (h_f = theta_f = 0), a unit upward force at the node y = 3.0 m, 0.2 m ahead
+    of the elastic axis. The outboard wing is in equilibrium, so the root carries an
+    up-bending moment of 1 N x 3.0 m, an upward shear of 1 N and a nose-up torsion of
+    1 N x 0.2 m. The deflection is expanded on all 74 modes of the free-free model
+    (complete: xi = V^-1 u, cond(V) = 1.7e3) and the rows of monitor_stations applied
+    to xi; measured error below 1e-12 relative."""
+    from problems import fighter
+
+    p = dict(fighter.PARAMS)
+    n_q = 2 + 3 * p["n_el"]
+    p["n_modes"] = n_q
+    md = fighter.nodal_modes(p)
+    k = 16  # node y = 16 * 4.5 / 24 = 3.0 m
+    assert k * p["span"] / p["n_el"] == pytest.approx(3.0, rel=1e-15)
+    F = np.zeros(n_q)
+    F[2 + 3 * (k - 1)] = -1.0  # h is positive down
+    F[2 + 3 * (k - 1) + 2] = 0.2  # up-force 0.2 m ahead: nose-up moment about the axis
+    u = np.zeros(n_q)
+    u[2:] = np.linalg.solve(md.K[2:, 2:], F[2:])
+    xi = np.linalg.solve(md.V, u)
+    bending, shear, torsion, _ = fighter.monitor_stations(md, p)
+    assert bending.psi @ xi == pytest.approx(3.0, rel=1e-10)
+    assert shear.psi @ xi == pytest.approx(1.0, rel=1e-10)
+    assert torsion.psi @ xi == pytest.approx(0.2, rel=1e-10)
+
+
+def test_fighter_cg_acceleration_row(fighter_md):
+    """The c.g. row is the plunge mode's upward translation of the aircraft's centre of
+    gravity: the half model's mass 600 + 60 x 4.5 + 90 = 960 kg (fuselage half, wing,
+    store), c.g. at x = (600 (-0.3) + 270 x 1.35 + 90 x 0.7) / 960 = 0.2578 m; plunge
+    (positive down) moves every node by 1 / sqrt(960) m, so the entry is -0.032275.
+    From the nodal shapes and masses: the mass-weighted vertical displacement of every
+    mode equals the row (pitch is about that c.g.; the elastic modes are mass-orthogonal
+    to the rigid motions to the eigen-solver's accuracy, measured 1.9e-9 of the plunge
+    entry for the first elastic mode, max |V^T M V - I| = 4.4e-9)."""
+    from problems import fighter
+
+    md = fighter_md
+    psi = fighter.monitor_stations(md)[-1].psi
+    assert md.mass == pytest.approx(960.0, rel=1e-14)
+    assert md.x_cg == pytest.approx(247.5 / 960.0, rel=1e-13)
+    assert psi[0] == pytest.approx(-1.0 / np.sqrt(960.0), rel=1e-13)
+    np.testing.assert_allclose(md.Phi[0::3, 0], -psi[0], rtol=1e-13)  # rigid: every node
+    assert np.abs(md.Phi[1::3, 0]).max() == 0 and np.abs(md.Phi[2::3, 0]).max() == 0
+    # the pitch mode's pivot (zero plunge along the fuselage line) is the c.g.
+    pivot = fighter.PARAMS["fus_cg_x"] - md.V[0, 1] / md.V[1, 1]
+    assert pivot == pytest.approx(md.x_cg, rel=1e-12)
+    u1 = np.zeros(md.V.shape[0])
+    u1[0] = 1.0
+    u1[2::3] = 1.0  # unit downward translation of the fuselage and every wing node
+    up = -(u1 @ md.M @ md.V) / md.mass
+    assert up[0] == pytest.approx(psi[0], rel=1e-13)
+    assert np.abs(up[1:]).max() < 1e-8 * abs(psi[0]) and not psi[1:].any()
