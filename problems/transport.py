@@ -881,7 +881,8 @@ def monitor_stations(md: Modes | None = None, params: dict = PARAMS) -> tuple:
     """Load outputs of the transport (mode-displacement method, SI: N m and N): the
     right wing at the side of the fuselage (y = fus_radius) and the right tail-plane at
     its root, as displacement-kind :class:`msopt.devices.Sensor` rows over the 20 modes
-    (rigid-body modes carry no internal load: their entries are zero).
+    (rigid-body modes carry no internal load: their entries are zero), and the vertical
+    acceleration of the centre of gravity.
 
     Parameters
     ----------
@@ -894,17 +895,32 @@ def monitor_stations(md: Modes | None = None, params: dict = PARAMS) -> tuple:
     -------
     tuple of Sensor
         ``wing_root_bending``, ``wing_root_shear``, ``wing_root_torsion``,
-        ``tail_root_bending``.
+        ``tail_root_bending``, and ``cg_acceleration`` (acceleration kind, m/s^2 per unit
+        generalized acceleration, positive up): the upward acceleration of the centre of
+        gravity. Only the plunge mode moves it: its entry is the plunge mode's vertical
+        translation at the centre of gravity (from its rigid-body fit about ``md.cg``),
+        ``1 / sqrt(mass)``; pitch is about the centre of gravity and the elastic modes
+        are mass-orthogonal to the rigid motions, so their entries are zero (their
+        mass-weighted vertical displacements are below 1e-11 of the plunge mode's). This
+        is the motion of the mass centre, not the reading of an accelerometer at a
+        fuselage node, which the elastic modes move too.
     """
     from msopt.devices import Sensor
 
     md = modes(params) if md is None else md
     wing = _station_rows(md, "wing_R", params["fus_radius"])
     tail = _station_rows(md, "ht_R", 0.0)
+    # the plunge mode as a rigid motion about the centre of gravity: its z translation
+    plunge = md.labels.index("plunge")
+    U = _rigid_vectors(md.airframe.nodes, md.cg)
+    a = np.linalg.lstsq(U, md.Phi[:, plunge], rcond=None)[0]
+    cg = np.zeros(md.Phi.shape[1])
+    cg[plunge] = a[2]
     return (Sensor("wing_root_bending", wing["bending"]),
             Sensor("wing_root_shear", wing["shear"]),
             Sensor("wing_root_torsion", wing["torsion"]),
-            Sensor("tail_root_bending", tail["bending"]))
+            Sensor("tail_root_bending", tail["bending"]),
+            Sensor("cg_acceleration", cg, "acceleration"))
 
 
 def generalized_forces(k, params: dict = PARAMS, *, md: Modes | None = None,

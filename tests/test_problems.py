@@ -304,6 +304,13 @@ def fighter_md():
     return fighter.nodal_modes()
 
 
+@pytest.fixture(scope="module")
+def transport_md():
+    from problems import transport
+
+    return transport.modes()
+
+
 def _stations(name, md):
     mod = importlib.import_module(f"problems.{name}")
     return mod.monitor_stations(md)
@@ -311,10 +318,12 @@ def _stations(name, md):
 
 STATION_NAMES = {
     "fighter": ("wing_root_bending", "wing_root_shear", "wing_root_torsion", "cg_acceleration"),
+    "transport": ("wing_root_bending", "wing_root_shear", "wing_root_torsion",
+                  "tail_root_bending", "cg_acceleration"),
 }
 
 
-@pytest.mark.parametrize("name, n_rigid", [("fighter", 2)])
+@pytest.mark.parametrize("name, n_rigid", [("fighter", 2), ("transport", 5)])
 def test_monitor_stations_rigid_modes_carry_no_internal_load(name, n_rigid, request):
     """The mode-displacement loads are K_e u_e, and a rigid motion is in the null space of
     every element stiffness: the rigid-body entries are round-off of sums of terms of the
@@ -357,6 +366,53 @@ def test_fighter_root_loads_of_a_static_force_by_modal_expansion():
     assert torsion.psi @ xi == pytest.approx(0.2, rel=1e-10)
 
 
+def test_transport_wing_root_loads_of_a_static_force():
+    """Static check of the transport's wing station (y = 1.98 m, the side of the
+    fuselage): the fuselage node that carries the wing restrained, a unit upward force at
+    the right-wing node y = 9.5 m, on the beam axis and then 1 m ahead of it. Hand-computed
+    loads in the station element's local axes (x along the swept elastic axis, 23.1 deg,
+    y forward, z up): on the axis, bending = 1 N x the distance along the beam from the
+    station to the node (8.173 m), shear 1 N, torsion 0; 1 m ahead, the lever arm
+    (-1, 0, 0) m adds a nose-up torsion of cos(23.1 deg) N m and removes sin(23.1 deg)
+    N m of bending. The element end forces of the static deflection (the rows'
+    definition, exact for nodal loads on Hermite elements) give them to round-off."""
+    from dataclasses import replace
+
+    from problems import transport as tr
+
+    md = tr.modes()
+    af = md.airframe
+    chain, axis, _ = af.beams["wing_R"]
+    i, j, zh = next(e for e in chain if af.nodes[e[0]][axis] >= tr.PARAMS["fus_radius"] - 1e-9)
+    assert af.nodes[i][1] == pytest.approx(1.98, rel=1e-14)
+    root = chain[0][0]  # rigidly linked to the fuselage node: restrain that node's DOFs
+    fixed = np.flatnonzero(np.abs(af.T[6 * root : 6 * root + 6]).sum(axis=0))
+    assert fixed.size == 6
+    load = chain[7][1]
+    P = af.nodes[load]
+    assert P[1] == pytest.approx(9.5, rel=1e-14)
+    col = 6 * list(af.independent).index(load)
+    free = np.setdiff1d(np.arange(af.K.shape[0]), fixed)
+    ex, ey, ez = tr.frame_axes(af.nodes[i], af.nodes[j], zh)
+    arm = np.linalg.norm(P - af.nodes[i])
+    assert arm == pytest.approx(8.1731, abs=1e-4) and ez == pytest.approx([0, 0, 1])
+    sweep = np.arctan2(ex[0], ex[1])
+    assert np.degrees(sweep) == pytest.approx(23.07, abs=0.01)
+    for r, bending, torsion in ((np.zeros(3), arm, 0.0),
+                                (np.array([-1.0, 0.0, 0.0]), arm - np.sin(sweep),
+                                 np.cos(sweep))):
+        F = np.zeros(af.K.shape[0])
+        F[col + 2] = 1.0
+        F[col + 3 : col + 6] = np.cross(r, [0.0, 0.0, 1.0])  # the offset force's moment
+        u = np.zeros_like(F)
+        u[free] = np.linalg.solve(af.K[np.ix_(free, free)], F[free])
+        st = tr._station_rows(replace(md, Phi=(af.T @ u)[:, None]), "wing_R",
+                              tr.PARAMS["fus_radius"])
+        assert st["bending"][0] == pytest.approx(bending, rel=1e-11)
+        assert st["shear"][0] == pytest.approx(1.0, rel=1e-11)
+        assert st["torsion"][0] == pytest.approx(torsion, rel=1e-11, abs=1e-11)
+
+
 def test_fighter_cg_acceleration_row(fighter_md):
     """The c.g. row is the plunge mode's upward translation of the aircraft's centre of
     gravity: the half model's mass 600 + 60 x 4.5 + 90 = 960 kg (fuselage half, wing,
@@ -384,3 +440,27 @@ def test_fighter_cg_acceleration_row(fighter_md):
     up = -(u1 @ md.M @ md.V) / md.mass
     assert up[0] == pytest.approx(psi[0], rel=1e-13)
     assert np.abs(up[1:]).max() < 1e-8 * abs(psi[0]) and not psi[1:].any()
+
+
+def test_transport_cg_acceleration_row(transport_md):
+    """The c.g. row is the plunge mode's vertical translation of the centre of gravity:
+    plunge is the unit +z translation divided by sqrt(mass), 1 / sqrt(59713 kg) =
+    0.0040923 m per unit coordinate, at every node. From the nodal shapes and masses:
+    the mass-weighted vertical displacement of every mode, (1/m) r_z^T M phi, equals the
+    row (pitch is about the c.g., the elastic modes are mass-orthogonal to the rigid
+    motions: measured 5.8e-12 of the plunge entry; modes() checks orthonormality to
+    1e-8)."""
+    from problems import transport as tr
+
+    md = transport_md
+    af = md.airframe
+    psi = tr.monitor_stations(md)[-1].psi
+    assert md.mass == pytest.approx(59713.18, rel=1e-7)
+    assert psi[0] == pytest.approx(1.0 / np.sqrt(md.mass), rel=1e-13)
+    np.testing.assert_allclose(md.Phi[2::6, 0], psi[0], rtol=1e-12)  # every node
+    dofs = np.concatenate([np.arange(6 * n, 6 * n + 6) for n in af.independent])
+    r_z = np.zeros(dofs.size)
+    r_z[2::6] = 1.0  # unit vertical translation of the independent nodes
+    up = (r_z @ af.M @ md.Phi[dofs]) / md.mass
+    assert up[0] == pytest.approx(psi[0], rel=1e-12)
+    assert np.abs(up[1:]).max() < 1e-10 * psi[0] and not psi[1:].any()
