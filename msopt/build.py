@@ -45,7 +45,7 @@ from .spec import run_fit
 
 __all__ = ["BuildError", "BuildInputs", "BuildResult", "build", "default_problem_file",
            "spec_constraints", "load_step", "fit_step", "pk_step", "model_step", "checks_step",
-           "outputs_step"]
+           "gust_step", "outputs_step"]
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +144,8 @@ class BuildResult:
         ``"statespace"``.
     comparison : ComparisonResult, optional
         The ``[compare]`` sweep; None without that section.
+    gust : GustStudy, optional
+        The ``[gust]`` study (:mod:`msopt.gust`); None without that section.
     frequency_response_error : float
         Largest difference between the realization's frequency response and the direct
         one from ``Q~(i omega b / V)``, relative to the largest direct response (the
@@ -167,6 +169,7 @@ class BuildResult:
     pk: object = None
     statespace: object = None
     comparison: object = None
+    gust: object = None
     frequency_response_error: float = float("nan")
     times_s: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
@@ -220,6 +223,7 @@ class BuildResult:
                 "error_pct": self.flutter_error.to_dict(),
             },
             "compare": None if self.comparison is None else self.comparison.to_dict(),
+            "gust": None if self.gust is None else self.gust.to_dict(),
             "times_s": dict(self.times_s),
             "versions": _versions(),
             # the files beside summary.json (it and the report rendered from it excluded)
@@ -433,6 +437,8 @@ def _build(spec, out, progress, outputs) -> BuildResult:
             times, "model", lambda: model_step(spec, inputs, done["fit"], progress))
         checks = _timed(times, "checks", lambda: checks_step(spec, inputs, done["fit"],
                                                              done["pk"], progress))
+        checks["gust"] = _timed(times, "gust", lambda: gust_step(spec, inputs, done["fit"],
+                                                                 progress))
     except BaseException:
         if "fit" in done:
             _write_models(outdir, done.get("fit"), done.get("model"),
@@ -630,6 +636,46 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
             callback=lambda i, n, rows: progress(f"compare: m = {rows[0].m} ({i}/{n})")),
             progress)
     return {"frequency_response_error": fr_err, "statespace": ss, "comparison": comparison}
+
+
+def gust_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
+    """The ``[gust]`` study: discrete gusts and turbulence of the problem's load outputs
+    (``Problem.loads``) and the file's sensors, the model at the reference speed against
+    the table (:meth:`~msopt.sections.GustSection.study`).
+
+    Parameters
+    ----------
+    spec : BuildSpec
+        Its ``gust`` section (None: no study).
+    inputs : BuildInputs
+        The problem, its flight condition and sensors.
+    fit : FitResult
+        The fit.
+    progress : callable
+        Called with the step's name.
+
+    Returns
+    -------
+    GustStudy or None
+    """
+    if spec.gust is None:
+        return None
+    p = inputs.problem
+
+    def do_gust():
+        outs = list(p.loads) + list(inputs.sensors)
+        if not outs:
+            raise ValueError("[gust] needs load outputs: the problem has no loads "
+                             "(Problem.loads) and the file no [[sensors]]")
+        names = [o.name for o in outs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"[gust]: the problem's loads and the [[sensors]] share names: "
+                             f"{sorted(n for n in set(names) if names.count(n) > 1)}")
+        model = ase_model(fit, p.structure, inputs.flight, sensors=outs, hinge_outputs=False)
+        return spec.gust.study(model, p.aero, p.structure, outs)
+
+    return _step("gust (discrete gusts and turbulence, model against table)", do_gust,
+                 progress)
 
 
 def _write_models(outdir: Path, fit, model, cl, outputs: dict) -> None:

@@ -14,9 +14,9 @@ import numpy as np
 
 from ._options import OptionError, add_arguments, flag_of, given_args, int_range
 from .compare import DEFAULT_LAGS
-from .flight import SpeedSweep
-from .sections import CompareSection, ConstraintsSection, WeightingSection
-from .spec import SWEPT, FitSpec, add_fit_arguments, spec_for
+from .flight import FlightCondition, SpeedSweep
+from .sections import CompareSection, ConstraintsSection, GustSection, WeightingSection
+from .spec import SWEPT, FitSpec, add_fit_arguments, run_fit, spec_for
 from .spec import given_args as fit_given
 
 __all__ = ["main"]
@@ -50,6 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     _compare_parser(sub, common)
     _roots_parser(sub, common)
     _flutter_parser(sub)
+    _gust_parser(sub, common)
     _build_parser(sub)
     return p
 
@@ -149,6 +150,24 @@ def _flutter_parser(sub) -> None:
     fl.add_argument("--b", type=float, help=".op4 only: reference semichord")
     fl.add_argument("--json", action="store_true", help="print one JSON object")
     fl.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+
+
+def _gust_parser(sub, common) -> None:
+    g = sub.add_parser(
+        "gust", parents=[common],
+        help="discrete gusts (CS-25.341) and turbulence: loads of the model against the table",
+        description=(
+            "Fit SOURCE, build the model at --velocity (default: the median of the problem's "
+            "sweep) with the problem's load outputs, and run 1 - cos gusts of the given "
+            "gradients and von Karman turbulence: peak loads and RMS values of the model "
+            "(time integration) against the table's frequency-domain solution."
+        ),
+    )
+    g.add_argument("--velocity", type=float, help="true airspeed of the model")
+    add_arguments(GustSection, g.add_argument_group("the gusts ([gust] of a problem file)"),
+                  prefix="g_")
+    add_fit_arguments(g.add_argument_group("fit options (the [fit] keys of a problem file)"))
+    g.add_argument("--quiet", action="store_true", help="no progress output on stderr")
 
 
 def _build_parser(sub) -> None:
@@ -596,9 +615,72 @@ def _cmd_build(args) -> int:
     if e.get("speed_pct") is not None:
         print(f"  model vs p-k: speed {e['speed_pct']:+.2f} %, q {e['dynamic_pressure_pct']:+.2f}"
               f" %, frequency {e['frequency_pct']:+.2f} %")
+    if s.get("gust"):
+        for line in _gust_lines(s["gust"]):
+            print(f"  gust      {line}")
     files = [str(Path(v).relative_to(res.out_dir)) for v in res.outputs.values()]
     print(f"  outputs   {res.out_dir}/: " + ", ".join(files))
     print(f"  time      {s['times_s']['total']:.1f} s")
+    return 0
+
+
+def _gust_lines(g: dict) -> list[str]:
+    """Lines of a gust study (``GustStudy.to_dict()``): the envelope of the peak loads
+    and the turbulence RMS, model against table."""
+    rows = g["discrete"]
+    lines = [f"{len(rows)} gradients, H = {rows[0]['gradient']:g} to "
+             f"{rows[-1]['gradient']:g}; envelope of the peaks, model / table / error:"]
+    for name, e in g["envelope"].items():
+        worst = max(abs(r["peaks"][name]["error_pct"]) for r in rows)
+        lines.append(f"  {name:20s} {e['model']:11.5g} {e['table']:11.5g} "
+                     f"{e['error_pct']:+6.2f} % (largest per gradient {worst:.2f} %)")
+    if g["continuous"]:
+        lines.append("turbulence (von Karman) RMS per unit sigma, model / table / error, N0:")
+        for name, c in g["continuous"].items():
+            lines.append(f"  {name:20s} {c['rms_model']:11.5g} {c['rms_table']:11.5g} "
+                         f"{c['rms_error_pct']:+6.2f} %  N0 {c['n0_model']:.3g} Hz")
+    return lines
+
+
+def _cmd_gust(args) -> int:
+    from .ase import ase_model
+
+    problem = _load(args)
+    if problem.structure is None or not problem.loads:
+        raise ValueError(f"{args.source}: gust loads need a structure and load outputs "
+                         f"(Problem.loads; the .npz keys load_labels, load_psi, load_kinds)")
+    gs = _section(GustSection, args, "g_")
+    spec = _fit_spec(args)
+    cons = _constraints(args, problem)
+    show = _progress(args.quiet, "msopt gust")
+    show(f"fit: {spec.method}, {spec.roots_or_count}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        fit = run_fit(problem, spec, constraints=cons, weighting=_weighting(args, problem))
+    sweep = problem.sweep
+    V = args.velocity if args.velocity is not None else (
+        sweep.median.V if sweep is not None else None)
+    if V is None or problem.rho is None:
+        raise ValueError("give --velocity (and a problem with rho): the model's speed")
+    model = ase_model(fit, problem.structure, FlightCondition(problem.rho, V),
+                      sensors=list(problem.loads), hinge_outputs=False)
+    show("gusts and turbulence: model against table")
+    try:
+        study = gs.study(model, problem.aero, problem.structure, list(problem.loads))
+    except OptionError as exc:
+        raise ValueError(_flags(GustSection, str(exc))) from None
+    _progress_end(args.quiet)
+    out = study.to_dict() | {"source": str(args.source), "velocity": V,
+                             "fit": {"eps_total": fit.eps_total,
+                                     "n_lag_states": fit.n_lag_states,
+                                     "status": fit.get("solver_status", fit.status)}}
+    if args.json:
+        print(json.dumps(out, indent=2, default=float))
+        return 0
+    print(f"source {args.source}; model at V = {V:g} ({fit.n_lag_states} lag states, eps_t "
+          f"{fit.eps_total:.4g})")
+    for line in _gust_lines(out):
+        print(line)
     return 0
 
 
@@ -608,7 +690,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
                         format="%(name)s: %(message)s")
     commands = {"problems": _cmd_problems, "fit": _cmd_fit, "compare": _cmd_compare,
-                "roots": _cmd_roots, "flutter": _cmd_flutter, "build": _cmd_build}
+                "roots": _cmd_roots, "flutter": _cmd_flutter, "build": _cmd_build,
+                "gust": _cmd_gust}
     from .build import BuildError
 
     try:

@@ -36,7 +36,7 @@ from .flight import FlightCondition
 __all__ = ["reference_gust_velocity", "DiscreteGust", "design_gusts", "GustResponse",
            "model_gust_response", "table_gust_response", "GustLoadRow",
            "discrete_gust_loads", "von_karman_psd", "dryden_psd", "TurbulenceResponse",
-           "turbulence_response", "CS25_GRADIENTS_M"]
+           "turbulence_response", "GustStudy", "gust_study", "CS25_GRADIENTS_M"]
 
 CS25_GRADIENTS_M = (9.0, 107.0)
 """The range of gust gradients H of CS-25.341(a)(3), metres."""
@@ -234,6 +234,19 @@ def _gust_inputs(model) -> tuple[int, int]:
     return j, model.input_labels.index("w_dot[" + names[0][2:])
 
 
+def _check_stable(model) -> None:
+    """A ValueError when the model has a growing root: a gust response then grows
+    without bound and its peaks mean nothing."""
+    ev = model.eigenvalues()
+    scale = float(np.abs(ev).max()) if ev.size else 1.0
+    bad = ev[ev.real > 1e-9 * scale]
+    if bad.size:
+        e = bad[np.argmax(bad.real)]
+        raise ValueError(f"the model is unstable at V = {model.flight.V:g} (eigenvalue "
+                         f"{e.real:.4g}{e.imag:+.4g}j): a gust response needs a stable "
+                         f"flight condition (below the flutter speed)")
+
+
 def model_gust_response(model, gust: DiscreteGust, *, settle: float, dt: float,
                         outputs=None) -> GustResponse:
     """The model's response to a discrete gust, integrated in time (first-order hold on
@@ -258,6 +271,7 @@ def model_gust_response(model, gust: DiscreteGust, *, settle: float, dt: float,
     """
     from scipy.signal import lsim
 
+    _check_stable(model)
     flight = model.flight
     t = _time_grid(gust, flight, settle, dt)
     j, j_dot = _gust_inputs(model)
@@ -591,3 +605,100 @@ def turbulence_response(omega, psd, *, model=None, table=None) -> dict:
         out["table"] = TurbulenceResponse(labels=tuple(s.name for s in sensors), rms=rms,
                                           n0=n0)
     return out
+
+
+@dataclass(frozen=True)
+class GustStudy:
+    """Discrete-gust peak loads and continuous-turbulence RMS values of a model, each
+    with the table's solution beside it.
+
+    Parameters
+    ----------
+    rows : tuple of GustLoadRow
+        One per discrete gust.
+    continuous : dict
+        Output name -> ``rms_model``, ``rms_table`` (per unit RMS gust velocity),
+        ``rms_error_pct``, ``n0_model``, ``n0_table`` (Hz); empty without turbulence.
+    dt : float
+        Time step of the discrete gusts.
+    scale_length : float
+        Turbulence scale length (data length unit).
+    """
+
+    rows: tuple
+    continuous: dict
+    dt: float
+    scale_length: float
+
+    def envelope(self) -> dict:
+        """Output name -> the largest peak over the gusts, model and table, and the
+        error of the model's."""
+        out = {}
+        for name in self.rows[0].model if self.rows else ():
+            m = max(r.model[name] for r in self.rows)
+            t = max(r.table[name] for r in self.rows)
+            out[name] = {"model": m, "table": t, "error_pct": 100.0 * (m / t - 1.0)}
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable form (``summary.json``'s ``gust``)."""
+        return {"discrete": [{"gradient": r.gradient, "amplitude": r.amplitude,
+                              "peaks": {n: {"model": r.model[n], "table": r.table[n],
+                                            "error_pct": r.error_pct[n]} for n in r.model}}
+                             for r in self.rows],
+                "envelope": self.envelope(), "continuous": self.continuous,
+                "dt": self.dt, "scale_length": self.scale_length}
+
+
+def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: float,
+               window: float | None = None, scale_length: float | None = None,
+               executor=None) -> GustStudy:
+    """Discrete gusts (:func:`discrete_gust_loads`) and, with ``scale_length``, von
+    Karman turbulence (:func:`turbulence_response`, integrated up to the table's
+    ``k_max``) of the outputs ``sensors``, model against table.
+
+    Parameters
+    ----------
+    model : ASEModel
+        The model, with the sensors among its outputs.
+    data : AeroData
+        The table.
+    structure : Structure
+        ``M, B, K``.
+    gusts : sequence of DiscreteGust
+        The discrete gusts.
+    sensors : sequence of Sensor
+        The outputs.
+    settle : float
+        Time after the longest gust has passed.
+    dt : float
+        Time step.
+    window : float, optional
+        FFT window of the table's solution.
+    scale_length : float, optional
+        Turbulence scale length (data length unit); None: no turbulence.
+    executor : concurrent.futures.Executor, optional
+        Runs the time integrations.
+
+    Returns
+    -------
+    GustStudy
+    """
+    _check_stable(model)
+    rows = discrete_gust_loads(model, data, structure, gusts, sensors, settle=settle, dt=dt,
+                               window=window, executor=executor)
+    cont = {}
+    if scale_length is not None:
+        V = model.flight.V
+        omega = np.linspace(0.0, float(data.k[-1]) * V / data.b, 3000)
+        names = [s.name for s in sensors]
+        res = turbulence_response(omega, von_karman_psd(omega, V, scale_length),
+                                  model=(model, names),
+                                  table=(data, structure, model.flight, sensors))
+        mo, ta = res["model"], res["table"]
+        cont = {n: {"rms_model": float(mo.rms[i]), "rms_table": float(ta.rms[i]),
+                    "rms_error_pct": float(100.0 * (mo.rms[i] / ta.rms[i] - 1.0)),
+                    "n0_model": float(mo.n0[i]), "n0_table": float(ta.n0[i])}
+                for i, n in enumerate(names)}
+    return GustStudy(rows=rows, continuous=cont, dt=float(dt),
+                     scale_length=float(scale_length or 0.0))

@@ -19,6 +19,9 @@ key                       meaning
 ``rho``                   air density
 ``velocities``            (n_v,) airspeeds for flutter sweeps
 ``units``                 unit system, e.g. ``"in,lbf,s"`` or ``"SI"``
+``load_labels``           (n_l,) names of the load outputs (monitor stations)
+``load_psi``              (n_l, n_s) their rows over the modes (``Problem.loads``)
+``load_kinds``            (n_l,) ``displacement``, ``velocity`` or ``acceleration``
 ``name, description``     text
 ========================  ==========================================================
 
@@ -46,7 +49,8 @@ NPZ_REQUIRED = ("k", "Q", "b")
 NPZ_OPTIONAL = (
     "mach", "n_s", "n_c", "n_g", "n_h", "rigid_modes", "row_labels", "col_labels", "M", "B",
     "K", "Msc",
-    "Mcc", "rho", "velocities", "units", "name", "description",
+    "Mcc", "rho", "velocities", "units", "name", "description", "load_labels", "load_psi",
+    "load_kinds",
 )
 NPZ_KEYS = NPZ_REQUIRED + NPZ_OPTIONAL
 
@@ -193,6 +197,7 @@ def read_npz(path: str | os.PathLike) -> Problem:
         return Problem(
             aero=aero,
             structure=structure,
+            loads=_loads_from(arrays, src),
             rho=_scalar(arrays, "rho", float, src) if "rho" in arrays else None,
             velocities=arrays.get("velocities"),
             name=_scalar(arrays, "name", str, src) if "name" in arrays else path.stem,
@@ -202,6 +207,25 @@ def read_npz(path: str | os.PathLike) -> Problem:
         )
     except ValueError as exc:
         raise ValueError(f"{src}: {exc}") from None
+
+
+def _loads_from(arrays, src) -> tuple:
+    """The ``Problem.loads`` of the ``load_*`` keys."""
+    from .devices import Sensor
+
+    keys = [k for k in ("load_labels", "load_psi", "load_kinds") if k in arrays]
+    if not keys:
+        return ()
+    if len(keys) != 3:
+        raise ValueError(f"{src}: load outputs need load_labels, load_psi and load_kinds "
+                         f"together (found {keys})")
+    labels, kinds = np.atleast_1d(arrays["load_labels"]), np.atleast_1d(arrays["load_kinds"])
+    psi = np.atleast_2d(np.asarray(arrays["load_psi"], dtype=float))
+    if not (labels.size == kinds.size == psi.shape[0]):
+        raise ValueError(f"{src}: load_labels ({labels.size}), load_kinds ({kinds.size}) and "
+                         f"load_psi rows ({psi.shape[0]}) differ in number")
+    return tuple(Sensor(str(n), row, str(k)) for n, row, k in zip(labels, psi, kinds,
+                                                                 strict=True))
 
 
 def write_npz(path: str | os.PathLike, problem: Problem | AeroData) -> Path:
@@ -215,7 +239,8 @@ def write_npz(path: str | os.PathLike, problem: Problem | AeroData) -> Path:
     problem : Problem or AeroData
         What to write: the table's arrays (:func:`aero_to_arrays`) and, for a
         :class:`Problem`, its structure (``M``, ``K``, ``B`` and, when set, ``Msc``,
-        ``Mcc``), ``rho``, ``velocities``, ``name`` and ``description`` where given.
+        ``Mcc``), ``rho``, ``velocities``, ``name``, ``description`` and the load
+        outputs where given.
 
     Returns
     -------
@@ -240,6 +265,10 @@ def write_npz(path: str | os.PathLike, problem: Problem | AeroData) -> Path:
         arrays["name"] = np.asarray(problem.name)
     if problem.description:
         arrays["description"] = np.asarray(problem.description)
+    if problem.loads:
+        arrays["load_labels"] = np.asarray([x.name for x in problem.loads])
+        arrays["load_psi"] = np.array([x.psi for x in problem.loads])
+        arrays["load_kinds"] = np.asarray([x.kind for x in problem.loads])
     path = Path(path)
     with open(path, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
         np.savez_compressed(fh, **arrays)

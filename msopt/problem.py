@@ -31,6 +31,11 @@ class Problem:
         The constraints recommended for fitting this table (bundled problems set
         them, e.g. accepting Nastran's k = 1e-6 as the k = 0 point); ``None``
         means the library default.
+    loads : tuple of Sensor
+        Load outputs of the structure (monitor stations: internal loads per unit
+        generalized coordinate, e.g. by the mode-displacement method; accelerations
+        at points): each a :class:`~msopt.devices.Sensor` over the ``n_s`` modes, names
+        unique.
     """
 
     aero: AeroData
@@ -40,6 +45,23 @@ class Problem:
     name: str = ""
     description: str = ""
     constraints: Constraints | None = field(default=None, compare=False)
+    loads: tuple = field(default=(), compare=False)
+
+    def _check_loads(self) -> None:
+        from .devices import Sensor
+
+        loads = tuple(self.loads)
+        for s in loads:
+            if not isinstance(s, Sensor):
+                raise TypeError(f"Problem.loads must hold msopt.devices.Sensor rows, got "
+                                f"{type(s).__name__}")
+            if s.psi.size != self.aero.n_s:
+                raise ValueError(f"Problem.loads {s.name!r}: psi has {s.psi.size} entries, "
+                                 f"the table has n_s = {self.aero.n_s} modes")
+        names = [s.name for s in loads]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Problem.loads: names must be unique, got {names}")
+        object.__setattr__(self, "loads", loads)
 
     @property
     def sweep(self):
@@ -50,6 +72,7 @@ class Problem:
         return SpeedSweep(self.rho, self.velocities)
 
     def __post_init__(self) -> None:
+        self._check_loads()
         if self.constraints is not None:
             if not isinstance(self.constraints, Constraints):
                 raise ValueError(f"Problem.constraints must be a msopt.Constraints or None, "

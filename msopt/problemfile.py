@@ -24,6 +24,7 @@ from .sections import (
     DataSection,
     FlightSection,
     FlutterSection,
+    GustSection,
     ModelSection,
     OutputSection,
     WeightingSection,
@@ -36,6 +37,10 @@ __all__ = ["BuildSpec", "load_spec", "parse_spec", "ProblemFileError", "schema"]
 class ProblemFileError(ValueError):
     """A problem file that cannot be used (the message names the key and line)."""
 
+
+
+# the sections that are None when their table is absent (the steps they ask for)
+OPTIONAL = ("compare", "gust")
 
 
 def schema() -> tuple[dict, dict]:
@@ -160,6 +165,8 @@ class BuildSpec:
         ``[model]``.
     compare : CompareSection or None
         ``[compare]`` (None: no comparison sweep).
+    gust : GustSection or None
+        ``[gust]`` (None: no gust study).
     output : OutputSection
         ``[output]``.
     base_dir : Path
@@ -180,6 +187,7 @@ class BuildSpec:
     flutter: FlutterSection = field(default_factory=FlutterSection)
     model: ModelSection = field(default_factory=ModelSection)
     compare: CompareSection | None = None
+    gust: GustSection | None = None
     output: OutputSection = field(default_factory=OutputSection)
     base_dir: Path = field(default_factory=Path.cwd)
     text: str = ""
@@ -224,7 +232,7 @@ def parse_spec(text: str, *, base_dir: str | os.PathLike = ".", name: str = "<st
                                f".npz / .op4 path)")
     kw = {}
     for key, cls in SECTIONS.items():
-        if key in obj or key != "compare":
+        if key in obj or key not in OPTIONAL:
             table = dict(obj.get(key, {}))
             more = {}
             for path, row_cls in ROWS.items():

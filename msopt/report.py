@@ -173,6 +173,32 @@ def _compare_html(c: dict) -> list[str]:
     return parts
 
 
+def _gust_html(g: dict) -> list[str]:
+    """The gust study: peak loads per gradient and their envelope, model against the
+    table's frequency-domain solution, and the turbulence RMS values (A-bar) and N0."""
+    parts = ["<h2>Gust loads</h2>",
+             "<p>1 - cos gusts (CS-25.341(a)): the model's time response against the "
+             "table's frequency-domain solution (error of the model's peak).</p>"]
+    names = list(g["envelope"])
+    parts.append(_table([[r["gradient"], r["amplitude"]]
+                         + [r["peaks"][n][key] for n in names for key in ("model", "error_pct")]
+                         for r in g["discrete"]],
+                        ["H", "U_ds"] + [f"{n} {lab}" for n in names
+                                         for lab in ("(model)", "error (%)")]))
+    parts.append(_table([[n, e["model"], e["table"], e["error_pct"]]
+                         for n, e in g["envelope"].items()],
+                        ["envelope", "model", "table", "error (%)"]))
+    if g["continuous"]:
+        parts.append("<p>von Karman turbulence: RMS per unit RMS gust velocity (A-bar) and "
+                     "characteristic frequency N0.</p>")
+        parts.append(_table([[n, c["rms_model"], c["rms_table"], c["rms_error_pct"],
+                              c["n0_model"], c["n0_table"]]
+                             for n, c in g["continuous"].items()],
+                            ["output", "A-bar (model)", "A-bar (table)", "error (%)",
+                             "N0 model (Hz)", "N0 table (Hz)"]))
+    return parts
+
+
 def _run_html(s: dict) -> list[str]:
     """Step times and package versions."""
     return [
@@ -193,7 +219,7 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
         The build summary (``BuildResult.summary``, as in ``summary.json``): the keys
         ``source``, ``units``, ``table``, ``fit``, ``constraints``, ``model``,
         ``checks``, ``flutter``, ``times_s`` and ``versions`` are read; ``title``,
-        ``weighting_floor`` and ``compare`` are optional.
+        ``weighting_floor``, ``compare`` and ``gust`` are optional.
     outputs : dict
         Files written by the build (``BuildResult.outputs``); the PNG figures under
         ``figure_fit_curves``, ``figure_column_errors``, ``figure_vg_vf``,
@@ -208,6 +234,8 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
     parts = _source_html(s) + _fit_html(s, outputs) + _model_html(s) + _flutter_html(s, outputs)
     if s.get("compare"):
         parts += _compare_html(s["compare"])
+    if s.get("gust"):
+        parts += _gust_html(s["gust"])
     parts += _run_html(s)
     doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>msopt report</title>"
            f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>")

@@ -21,7 +21,8 @@ from .compare import DEFAULT_LAGS, METHODS
 
 __all__ = ["DataSection", "FlightSection", "TermRow", "ColumnRow", "ConstraintsSection",
            "WeightingSection", "SensorRow", "ActuatorRow", "ControlSection",
-           "FlutterSection", "ModelSection", "CompareSection", "OutputSection",
+           "FlutterSection", "ModelSection", "CompareSection", "GustSection",
+           "OutputSection",
            "SECTIONS", "ROWS"]
 
 _MATCH = (int, float, bool)  # a match point, or false: removed
@@ -637,6 +638,143 @@ class CompareSection:
 
 
 @dataclass(frozen=True, kw_only=True)
+class GustSection:
+    """``[gust]`` and the options of ``msopt gust``: CS-25.341 discrete gusts and
+    continuous turbulence at the model's flight condition, model against table.
+
+    Parameters
+    ----------
+    gradients : tuple of float
+        Gust gradients H, metres (CS-25.341(a)(3): 9 to 107).
+    altitude : float
+        Pressure altitude, metres: the reference gust velocity of CS-25.341(a)(5).
+    Fg : float
+        Flight profile alleviation factor, in (0, 1].
+    density_ratio : float, optional
+        ``rho / rho_0`` of the flight condition (default ``rho / 1.225`` for SI data).
+    metre : float, optional
+        Data length units per metre (default 1 for SI data, ``1 / 0.0254`` for data in
+        inches).
+    settle : float
+        Time simulated after the longest gust has passed (s).
+    dt : float, optional
+        Time step (default: a 40th of the shortest gust's duration, and at most a 20th
+        of the period at the table's highest frequency).
+    window : float
+        Length of the table solution's FFT window (s): long enough for the response
+        to die out.
+    turbulence : bool
+        Also continuous turbulence (von Karman, RMS and N0 of each output).
+    scale_length : float
+        Turbulence scale length, metres (CS-25.341(b): 762).
+    """
+
+    SECTION = "gust"
+
+    gradients: tuple[float, ...] = option(tuple(float(h) for h in np.linspace(9, 107, 10)),
+                                          "gust gradients H, metres (9 to 107)",
+                                          metavar="H1,H2,...")
+    altitude: float = option(0.0, "pressure altitude, metres (the reference gust velocity)",
+                             least=0, most=18288, metavar="M")
+    Fg: float = option(1.0, "flight profile alleviation factor", above=0, most=1,
+                       flag="--fg")
+    density_ratio: float | None = option(None, "rho / rho_0 of the flight condition "
+                                         "(default rho / 1.225 for SI data)", above=0)
+    metre: float | None = option(None, "data length units per metre (default from the "
+                                 "data's units: SI or inches)", above=0)
+    settle: float = option(3.0, "time after the longest gust (s)", above=0)
+    dt: float | None = option(None, "time step (default from the gusts and the table)",
+                              above=0)
+    window: float = option(60.0, "FFT window of the table's solution (s)", above=0)
+    turbulence: bool = option(True, "also von Karman turbulence (RMS, N0)")
+    scale_length: float = option(762.0, "turbulence scale length, metres", above=0)
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        if not self.gradients:
+            raise OptionError("gust", "gradients", "gust gradients must not be empty")
+        bad = [h for h in self.gradients if not 9.0 - 1e-9 <= h <= 107.0 + 1e-9]
+        if bad:
+            raise OptionError("gust", "gradients", f"gust gradients must be within 9 to 107 "
+                                                   f"m (CS-25.341(a)(3)), got {bad}")
+
+    def _units(self, data, rho: float) -> tuple[float, float]:
+        """(metre, density ratio) of the data."""
+        units = (data.units or "").replace(" ", "").lower()
+        metre = self.metre
+        if metre is None:
+            if units == "si":
+                metre = 1.0
+            elif units.startswith("in,"):
+                metre = 1.0 / 0.0254
+            else:
+                raise OptionError("gust", "metre", f"gust metre: give the data length units "
+                                  f"per metre (the data's units are {data.units!r})")
+        ratio = self.density_ratio
+        if ratio is None:
+            if units != "si":
+                raise OptionError("gust", "density_ratio", "gust density_ratio: give rho / "
+                                  "rho_0 (the data are not in SI units)")
+            ratio = rho / 1.225
+        return metre, ratio
+
+    def gusts(self, data, flight) -> tuple:
+        """The discrete gusts (:func:`msopt.gust.design_gusts`) in the data's units.
+
+        Parameters
+        ----------
+        data : AeroData
+            The table (its units).
+        flight : FlightCondition
+            The model's condition (its density).
+
+        Returns
+        -------
+        tuple of DiscreteGust
+        """
+        from .gust import design_gusts
+
+        metre, ratio = self._units(data, flight.rho)
+        return design_gusts(self.gradients, altitude_m=self.altitude, density_ratio=ratio,
+                            Fg=self.Fg, metre=metre)
+
+    def study(self, model, data, structure, sensors, *, executor=None):
+        """Run the gust study of this section (:func:`msopt.gust.gust_study`).
+
+        Parameters
+        ----------
+        model : ASEModel
+            The model, with ``sensors`` among its outputs.
+        data : AeroData
+            The table.
+        structure : Structure
+            ``M, B, K``.
+        sensors : sequence of Sensor
+            The outputs.
+        executor : concurrent.futures.Executor, optional
+            Runs the time integrations.
+
+        Returns
+        -------
+        GustStudy
+        """
+        from .gust import gust_study
+
+        flight = model.flight
+        gusts = self.gusts(data, flight)
+        metre, _ = self._units(data, flight.rho)
+        dt = self.dt
+        if dt is None:
+            shortest = min(g.duration(flight.V) for g in gusts)
+            f_max = float(data.k[-1]) * flight.V / (2 * np.pi * data.b)
+            dt = min(shortest / 40.0, 1.0 / (20.0 * f_max))
+        return gust_study(model, data, structure, gusts, sensors, settle=self.settle, dt=dt,
+                          window=self.window, executor=executor,
+                          scale_length=self.scale_length * metre if self.turbulence
+                          else None)
+
+
+@dataclass(frozen=True, kw_only=True)
 class OutputSection:
     """``[output]``: where and what the build writes.
 
@@ -664,7 +802,7 @@ class OutputSection:
 SECTIONS = {"data": DataSection, "flight": FlightSection,
             "constraints": ConstraintsSection, "weighting": WeightingSection,
             "control": ControlSection, "flutter": FlutterSection, "model": ModelSection,
-            "compare": CompareSection, "output": OutputSection}
+            "compare": CompareSection, "gust": GustSection, "output": OutputSection}
 # the arrays of tables and the class of their rows
 ROWS = {("constraints", "columns"): ColumnRow, ("constraints", "terms"): TermRow,
         ("sensors",): SensorRow, ("actuators",): ActuatorRow}

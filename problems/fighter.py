@@ -31,7 +31,7 @@ of gravity. The structural model has no tail surface, hence no tail-root station
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -293,7 +293,7 @@ def build(k=K_PAPER, *, params: dict = PARAMS) -> Problem:
                    rho=params["rho"], velocities=np.linspace(50.0, 450.0, 81), name="fighter",
                    description=("Free-free fighter-like model: plunge, pitch, 10 elastic modes, "
                                 "tip stores, DLM at Mach 0.6"),
-                   constraints=Constraints())
+                   constraints=Constraints(), loads=monitor_stations(params=params))
 
 
 def _labels(nm):
@@ -304,8 +304,10 @@ CACHE = Path(__file__).with_name("fighter.npz")
 
 
 def load() -> Problem:
-    """The fighter from its cache (``python -m problems.fighter --rebuild``)."""
-    return load_cached(CACHE, build)
+    """The fighter from its cache (``python -m problems.fighter --rebuild``), with its
+    monitor stations as ``Problem.loads`` (:func:`monitor_stations`)."""
+    p = load_cached(CACHE, build)
+    return p if p.loads else replace(p, loads=monitor_stations())
 
 
 if __name__ == "__main__":  # pragma: no cover

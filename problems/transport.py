@@ -65,7 +65,7 @@ most forward panel point). rho = 0.55 kg/m^3 (about 7.5 km).
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -965,7 +965,7 @@ def build(k=K_TABLE, *, params: dict = PARAMS) -> Problem:
                    velocities=np.linspace(80.0, 400.0, 81), name="transport",
                    description=("Free-free narrow-body transport: 5 rigid-body + 15 elastic "
                                 "modes, 5 control surfaces, gust, full-span DLM at Mach 0.7"),
-                   constraints=CONSTRAINTS)
+                   constraints=CONSTRAINTS, loads=monitor_stations(md, params))
 
 
 CACHE = Path(__file__).with_name("transport.npz")
@@ -980,8 +980,10 @@ whose magnitudes are far below 1 with unit modal masses in SI, nearly unweighted
 
 
 def load() -> Problem:
-    """The transport from its cache (``python -m problems.transport --rebuild``)."""
-    return load_cached(CACHE, build, CONSTRAINTS)
+    """The transport from its cache (``python -m problems.transport --rebuild``), with its
+    monitor stations as ``Problem.loads`` (:func:`monitor_stations`)."""
+    p = load_cached(CACHE, build, CONSTRAINTS)
+    return p if p.loads else replace(p, loads=monitor_stations())
 
 
 if __name__ == "__main__":  # pragma: no cover

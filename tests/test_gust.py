@@ -196,3 +196,64 @@ def test_quasi_steady_plunge_response():
     peak_table = tab.peaks()["cg_acceleration"]
     assert peak_model == pytest.approx(peak_table, rel=0.02)
     assert peak_table < peak_exact
+
+
+def test_build_runs_the_gust_section(tmp_path):
+    """``[gust]`` in a problem file: the typical section (exact Sears-type gust column)
+    with a plunge-acceleration sensor, ft-slug-s data converted by ``metre`` and the
+    density ratio; model against table in summary.json and the report."""
+    from msopt.build import build
+    from msopt.problemfile import ProblemFileError, parse_spec
+
+    text = ('[data]\nsource = "typical_section"\n[fit]\nlags = 4\n[flight]\n'
+            'reference_velocity = 120.0\n[[sensors]]\nname = "plunge_acc"\n'
+            'psi = [1.0, 0.0]\nkind = "acceleration"\n[gust]\ngradients = [9.0, 30.0, 107.0]\n'
+            'metre = 3.2808\ndensity_ratio = 1.0\n')
+    res = build(parse_spec(text), out=tmp_path / "out")
+    g = res.summary["gust"]
+    assert [round(r["gradient"] / 3.2808, 6) for r in g["discrete"]] == [9.0, 30.0, 107.0]
+    errs = [r["peaks"]["plunge_acc"]["error_pct"] for r in g["discrete"]]
+    assert max(abs(e) for e in errs) < 1.0
+    assert abs(g["continuous"]["plunge_acc"]["rms_error_pct"]) < 1.0
+    assert "Gust loads" in (tmp_path / "out" / "report.html").read_text()
+    with pytest.raises(ProblemFileError, match=r"'gust.gradients' \(line 4\).*9 to 107"):
+        parse_spec('[data]\nsource = "x"\n[gust]\ngradients = [5.0]\n')
+    unstable = text.replace("reference_velocity = 120.0", "reference_velocity = 210.0")
+    with pytest.raises(Exception, match="unstable at V = 210"):
+        build(parse_spec(unstable), out=tmp_path / "out2")
+
+
+def test_non_si_data_need_the_unit_conversion():
+    from msopt.sections import GustSection
+
+    p = problems.load("typical_section")
+    with pytest.raises(ValueError, match="gust metre"):
+        GustSection().gusts(p.aero, FlightCondition(p.rho, 100.0))
+
+
+def test_loads_round_trip_through_npz(tmp_path):
+    from msopt.io import read_npz, write_npz
+
+    p = problems.load("transport")
+    q = read_npz(write_npz(tmp_path / "t.npz", p))
+    assert [s.name for s in q.loads] == [s.name for s in p.loads]
+    assert all(np.array_equal(a.psi, b.psi) and a.kind == b.kind
+               for a, b in zip(q.loads, p.loads, strict=True))
+
+
+def test_gust_command_line():
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "msopt", "gust", "transport", "--lags", "10",
+                        "--altitude", "7500", "--gradients", "9,107", "--no-turbulence",
+                        "--velocity", "210", "--json", "--quiet"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert len(out["discrete"]) == 2 and out["continuous"] == {}
+    assert abs(out["envelope"]["wing_root_bending"]["error_pct"]) < 2.0
+    r = subprocess.run([sys.executable, "-m", "msopt", "gust", "typical_section"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "gust loads need a structure and load outputs" in r.stderr
