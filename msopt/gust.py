@@ -36,7 +36,8 @@ from .flight import FlightCondition
 __all__ = ["reference_gust_velocity", "DiscreteGust", "design_gusts", "GustResponse",
            "model_gust_response", "table_gust_response", "GustLoadRow",
            "discrete_gust_loads", "von_karman_psd", "dryden_psd", "TurbulenceResponse",
-           "turbulence_response", "GustStudy", "gust_study", "CS25_GRADIENTS_M"]
+           "turbulence_response", "GustStudy", "gust_study", "pratt_load_factor",
+           "CS25_GRADIENTS_M"]
 
 CS25_GRADIENTS_M = (9.0, 107.0)
 """The range of gust gradients H of CS-25.341(a)(3), metres."""
@@ -60,6 +61,47 @@ def reference_gust_velocity(altitude_m: float) -> float:
     if not (np.isfinite(h) and 0.0 <= h <= 18288.0):
         raise ValueError(f"altitude_m must be in [0, 18288] (CS-25.341(a)(5)), got {h!r}")
     return float(np.interp(h, [0.0, 4572.0, 18288.0], [17.07, 13.41, 6.36]))
+
+
+def pratt_load_factor(*, wing_loading: float, lift_slope: float, chord: float, rho: float,
+                      V_e: float, U_de: float, rho0: float = 1.225,
+                      g: float = 9.80665) -> float:
+    """Pratt's gust load factor increment of a rigid aircraft in plunge (the pre-1980
+    FAR 25.341 formula), SI units:
+
+    .. math::
+
+        \\Delta n = \\frac{K_g \\rho_0 U_{de} V_e a}{2 W/S}, \\quad
+        K_g = \\frac{0.88 \\mu_g}{5.3 + \\mu_g}, \\quad
+        \\mu_g = \\frac{2 W/S}{\\rho \\bar c a g}
+
+    Parameters
+    ----------
+    wing_loading : float
+        ``W / S``, N/m^2.
+    lift_slope : float
+        ``a``, lift-curve slope of the aircraft per radian (on ``S``).
+    chord : float
+        Mean aerodynamic chord, m.
+    rho : float
+        Air density at altitude, kg/m^3.
+    V_e : float
+        Equivalent airspeed, m/s.
+    U_de : float
+        Derived gust velocity (equivalent), m/s.
+    rho0 : float
+        Sea-level density.
+    g : float
+        Gravitational acceleration.
+
+    Returns
+    -------
+    float
+        ``Delta n`` (in g).
+    """
+    mu = 2.0 * wing_loading / (rho * chord * lift_slope * g)
+    Kg = 0.88 * mu / (5.3 + mu)
+    return Kg * rho0 * U_de * V_e * lift_slope / (2.0 * wing_loading)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from msopt.gust import (
     discrete_gust_loads,
     dryden_psd,
     model_gust_response,
+    pratt_load_factor,
     reference_gust_velocity,
     table_gust_response,
     turbulence_response,
@@ -196,6 +197,17 @@ def test_quasi_steady_plunge_response():
     peak_table = tab.peaks()["cg_acceleration"]
     assert peak_model == pytest.approx(peak_table, rel=0.02)
     assert peak_table < peak_exact
+    # Pratt's formula beside it (its K_g stands for the unsteady lift and the gust shape):
+    # the transport's wing area from its planform, a = S C_La / S
+    P = transport.PARAMS
+    S = P["wing_semispan"] * (P["wing_root_chord"] + P["wing_tip_chord"])
+    mass = 1.0 / phi_z**2
+    sigma = p.rho / 1.225
+    dn = pratt_load_factor(wing_loading=mass * 9.80665 / S, lift_slope=d.Q[0, 0, g].real
+                           / phi_z / S, chord=2 * d.b, rho=p.rho, V_e=V_REF * np.sqrt(sigma),
+                           U_de=reference_gust_velocity(7500.0))
+    print(f"Pratt: dn = {dn:.3f} g = {dn * 9.80665:.2f} m/s^2")
+    assert dn * 9.80665 == pytest.approx(peak_model, rel=0.05)
 
 
 def test_build_runs_the_gust_section(tmp_path):

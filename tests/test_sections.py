@@ -70,8 +70,8 @@ def test_the_solver_options_are_declared_once():
      "must be one of displacement"),
     ('[flutter]\nmethods = ["k"]\n', "'flutter.methods' (line 5)", "unknown 'k'"),
     ("[output]\nfigures = 1\n", "'output.figures' (line 5)", "must be true/false"),
-    ('[[sensors]]\nname = "a"\n[[sensors]]\nname = "b"\nkind = "speed"\n', "'sensors[1].kind' (line 8)",
-     "must be one of"),
+    ('[[sensors]]\nname = "a"\n[[sensors]]\nname = "b"\nkind = "speed"\n',
+     "'sensors[1].kind' (line 8)", "must be one of"),
 ])
 def test_a_bad_value_names_its_key_and_line(body, where, message):
     with pytest.raises(ProblemFileError) as exc:
