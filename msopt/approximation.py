@@ -307,6 +307,37 @@ class FitResult(OptimizeResult):
             f"success={self.get('success')}, message={self.get('message')!r})"
         )
 
+    def gust_term_errors(self) -> dict:
+        """The fit quality of each term of the gust columns: ``max_k |Q~ - Q|`` relative
+        to ``max_k |Q|`` of the term (unweighted, so the same in any units and for any
+        weighting), and the tabulated k where it is largest.
+
+        Returns
+        -------
+        dict
+            Gust column label -> row label -> ``{"max_rel_error": e, "k": k}``; empty
+            without gust columns. Terms whose tabulated values are all below 1e-9 of the
+            column's largest (zero by symmetry) are left out.
+        """
+        d = self.data
+        if not d.n_g:
+            return {}
+        Qf = self.evaluate(d.k)
+        out = {}
+        for j in range(d.n_s + d.n_c, d.n_cols):
+            rows = {}
+            col = float(np.abs(d.Q[:, :, j]).max())
+            for i in range(d.n_rows):
+                err = np.abs(Qf[:, i, j] - d.Q[:, i, j])
+                scale = float(np.abs(d.Q[:, i, j]).max())
+                if not scale > 1e-9 * col:  # zero by symmetry (round-off): no error to tell
+                    continue
+                ell = int(np.argmax(err))
+                rows[d.row_labels[i]] = {"max_rel_error": float(err[ell] / scale),
+                                         "k": float(d.k[ell])}
+            out[d.col_labels[j]] = rows
+        return out
+
     def evaluate(self, k) -> np.ndarray:
         """Approximation ``Q~(ik)`` at any reduced frequencies (:func:`evaluate_approximation`).
 
@@ -340,6 +371,7 @@ class FitResult(OptimizeResult):
                                                                   {}).items()},
             "eps_total": float(self.eps_total),
             "column_errors": [float(x) for x in self.column_errors],
+            "gust_term_errors": self.gust_term_errors(),
             "max_constraint_violation": float(self.max_constraint_violation),
             "constraint_violations": {k: float(v) for k, v in self.constraint_violations.items()},
             "success": bool(self.success),

@@ -299,6 +299,10 @@ def _cmd_fit(args) -> int:
     print("column errors:")
     for label, e in zip(d.col_labels, res.column_errors, strict=True):
         print(f"  {label:12s} {e:.6g}")
+    for col, rows in res.gust_term_errors().items():
+        worst = sorted(rows.items(), key=lambda kv: -kv[1]["max_rel_error"])[:3]
+        print(f"gust column {col}: largest errors per term relative to the term, " + ", ".join(
+            f"{r} {v['max_rel_error']:.3g} at k = {v['k']:g}" for r, v in worst))
     if args.out:
         print(f"written       {out['out']}")
     return 0

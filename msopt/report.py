@@ -87,6 +87,11 @@ def _fit_html(s: dict, outputs: dict) -> list[str]:
     if ev:
         parts.append(_table([[k, v] for k, v in ev.items()],
                             ["further constraint", "largest violation (units of Q)"]))
+    for col, rows in (fit.get("gust_term_errors") or {}).items():
+        parts.append(f"<p>Gust column {html.escape(col)}: the fit's largest error per term "
+                     f"relative to the term's largest tabulated value.</p>")
+        parts.append(_table([[r, e["max_rel_error"], e["k"]] for r, e in rows.items()],
+                            ["row", "max |Q~ - Q| / max |Q|", "at k"]))
     parts += _figures(outputs, (("figure_fit_curves", "Fitted curves of the most important "
                                  "terms (largest weighted magnitude)"),
                                 ("figure_column_errors", "eps_t per column")))

@@ -269,3 +269,18 @@ def test_gust_command_line():
     r = subprocess.run([sys.executable, "-m", "msopt", "gust", "typical_section"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "gust loads need a structure and load outputs" in r.stderr
+
+
+def test_gust_column_fit_quality_per_term(tr):
+    """Each gust term's largest error relative to the term (unweighted); the transport's
+    antisymmetric rows, zero by symmetry in the vertical gust's column, are left out."""
+    p, _, fit, _, _ = tr
+    e = fit.gust_term_errors()["gust"]
+    assert "lateral" not in e and "roll" not in e and "pitch" in e
+    d = p.aero
+    j = d.n_s + d.n_c
+    i = d.row_labels.index("pitch")
+    err = np.abs(fit.evaluate(d.k)[:, i, j] - d.Q[:, i, j])
+    assert e["pitch"]["max_rel_error"] == pytest.approx(err.max() / np.abs(d.Q[:, i, j]).max())
+    assert e["pitch"]["k"] == d.k[np.argmax(err)]
+    assert fit.summary()["gust_term_errors"] == fit.gust_term_errors()
