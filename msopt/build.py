@@ -736,6 +736,10 @@ def outputs_step(result: BuildResult, progress, outputs: dict | None = None,
                 made["root_locus"] = plotting.root_locus(result.statespace)
             if result.comparison is not None:
                 made["compare"] = plotting.compare_chart(result.comparison)
+            if result.gust is not None:
+                made["gust_histories"] = plotting.gust_histories(result.gust)
+                if result.gust.turbulence:
+                    made["gust_spectra"] = plotting.gust_spectra(result.gust)
             return {k: plotting.save(v, figs_dir / f"{k}.png") for k, v in made.items()}
 
         figs = _step("figures", do_figs, progress)

@@ -27,7 +27,7 @@ are converted with ``metre`` (data length units per metre) and the density ratio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -448,6 +448,10 @@ class GustLoadRow:
         Output name -> peak absolute value from the table's frequency-domain solution.
     error_pct : dict
         Output name -> ``100 (model / table - 1)``.
+    response : GustResponse, optional
+        The model's time histories.
+    table_response : GustResponse, optional
+        The table's time histories (the same time grid).
     """
 
     gradient: float
@@ -455,6 +459,8 @@ class GustLoadRow:
     model: dict
     table: dict
     error_pct: dict
+    response: GustResponse | None = field(default=None, repr=False)
+    table_response: GustResponse | None = field(default=None, repr=False)
 
 
 def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float,
@@ -512,7 +518,10 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
         mod = run.peaks()
         rows.append(GustLoadRow(gradient=g.gradient, amplitude=g.amplitude, model=mod,
                                 table=tab, error_pct={nm: 100.0 * (mod[nm] / tab[nm] - 1.0)
-                                                      for nm in names}))
+                                                      for nm in names},
+                                response=run,
+                                table_response=GustResponse(t=run.t, w=run.w, outputs=y,
+                                                            labels=tuple(names))))
     return tuple(rows)
 
 
@@ -585,11 +594,17 @@ class TurbulenceResponse:
         RMS value per unit RMS gust velocity (``A-bar``).
     n0 : ndarray, shape (n_out,)
         Characteristic frequency ``N0`` (Hz): the zero-crossing rate of each output.
+    omega : ndarray, shape (n_omega,), optional
+        The frequencies of the integration.
+    psd : ndarray, shape (n_omega, n_out), optional
+        The outputs' one-sided spectra per unit gust variance, ``|H|^2 Phi``.
     """
 
     labels: tuple
     rms: np.ndarray
     n0: np.ndarray
+    omega: np.ndarray | None = field(default=None, repr=False)
+    psd: np.ndarray | None = field(default=None, repr=False)
 
 
 def _moments(H: np.ndarray, psd: np.ndarray, omega: np.ndarray) -> tuple:
@@ -638,14 +653,17 @@ def turbulence_response(omega, psd, *, model=None, table=None) -> dict:
         rows = [m.output_labels.index(n) for n in names]
         H = np.zeros((omega.size, len(rows)), dtype=complex)
         H[1:] = m.signal_response(omega[1:])[:, rows, m.n_c]  # per unit w (w' = i omega w)
-        rms, n0 = _moments(_static_limit(H), psd, omega)
-        out["model"] = TurbulenceResponse(labels=tuple(names), rms=rms, n0=n0)
+        H = _static_limit(H)
+        rms, n0 = _moments(H, psd, omega)
+        out["model"] = TurbulenceResponse(labels=tuple(names), rms=rms, n0=n0, omega=omega,
+                                          psd=np.abs(H) ** 2 * psd[:, None])
     if table is not None:
         data, structure, flight, sensors = table
         H = _table_on_grid(data, structure, flight, sensors, omega)
         rms, n0 = _moments(H, psd, omega)
         out["table"] = TurbulenceResponse(labels=tuple(s.name for s in sensors), rms=rms,
-                                          n0=n0)
+                                          n0=n0, omega=omega,
+                                          psd=np.abs(H) ** 2 * psd[:, None])
     return out
 
 
@@ -665,12 +683,16 @@ class GustStudy:
         Time step of the discrete gusts.
     scale_length : float
         Turbulence scale length (data length unit).
+    turbulence : dict
+        ``"model"`` and ``"table"``: the :class:`TurbulenceResponse` (with spectra);
+        empty without turbulence.
     """
 
     rows: tuple
     continuous: dict
     dt: float
     scale_length: float
+    turbulence: dict = field(default_factory=dict, repr=False)
 
     def envelope(self) -> dict:
         """Output name -> the largest peak over the gusts, model and table, and the
@@ -729,7 +751,7 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
     _check_stable(model)
     rows = discrete_gust_loads(model, data, structure, gusts, sensors, settle=settle, dt=dt,
                                window=window, executor=executor)
-    cont = {}
+    cont, res = {}, {}
     if scale_length is not None:
         V = model.flight.V
         omega = np.linspace(0.0, float(data.k[-1]) * V / data.b, 3000)
@@ -743,4 +765,4 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
                     "n0_model": float(mo.n0[i]), "n0_table": float(ta.n0[i])}
                 for i, n in enumerate(names)}
     return GustStudy(rows=rows, continuous=cont, dt=float(dt),
-                     scale_length=float(scale_length or 0.0))
+                     scale_length=float(scale_length or 0.0), turbulence=res)

@@ -11,7 +11,7 @@ import numpy as np
 
 __all__ = [
     "important_terms", "fit_curves", "column_errors", "vg_vf", "root_locus", "compare_chart",
-    "root_study_chart", "save", "speed_unit",
+    "root_study_chart", "gust_histories", "gust_spectra", "save", "speed_unit",
 ]
 
 
@@ -292,6 +292,87 @@ def compare_chart(comparison, *, axes=None):
         ax.set_ylabel("|flutter speed error| against p-k (%), floor 1e-6")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def gust_histories(study, output: str | None = None, *, axes=None):
+    """Time histories of one output for each discrete gust of a gust study, the model's
+    (solid) against the table's (dashed), and the peak per gradient.
+
+    Parameters
+    ----------
+    study : GustStudy
+        From :func:`msopt.gust.gust_study` (its rows keep the responses).
+    output : str, optional
+        The output (default the first).
+    axes : matplotlib Axes, optional
+        Two (default a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    rows = [r for r in study.rows if r.response is not None]
+    if not rows:
+        raise ValueError("the gust study keeps no time histories")
+    output = output or rows[0].response.labels[0]
+    i = rows[0].response.labels.index(output)
+    fig, axes = _figure(1, 2, (12, 4.5), axes)
+    ax = axes[0, 0]
+    for n, r in enumerate(rows):
+        color = f"C{n % 10}"
+        ax.plot(r.response.t, r.response.outputs[:, i], color=color, lw=1.0,
+                label=f"H = {r.gradient:.4g}")
+        ax.plot(r.table_response.t, r.table_response.outputs[:, i], color=color, lw=1.0,
+                ls="--")
+    ax.set_xlabel("time")
+    ax.set_ylabel(output)
+    ax.set_title("model (solid) and table (dashed)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax = axes[0, 1]
+    H = [r.gradient for r in rows]
+    ax.plot(H, [r.model[output] for r in rows], "o-", label="model")
+    ax.plot(H, [r.table[output] for r in rows], "s--", label="table")
+    ax.set_xlabel("gust gradient H")
+    ax.set_ylabel(f"peak |{output}|")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def gust_spectra(study, *, axes=None):
+    """The outputs' spectra in continuous turbulence (``|H|^2 Phi`` per unit gust
+    variance), model (solid) against table (dashed), one panel per output.
+
+    Parameters
+    ----------
+    study : GustStudy
+        From :func:`msopt.gust.gust_study` with turbulence.
+    axes : matplotlib Axes, optional
+        One per output (default a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    mo, ta = study.turbulence.get("model"), study.turbulence.get("table")
+    if mo is None or mo.psd is None:
+        raise ValueError("the gust study has no turbulence spectra")
+    n = len(mo.labels)
+    fig, axes = _figure(1, n, (3.6 * n, 3.6), axes)
+    hz = mo.omega / (2 * np.pi)
+    for i, name in enumerate(mo.labels):
+        ax = axes[0, i]
+        ax.semilogy(hz[1:], mo.psd[1:, i], lw=1.0, label="model")
+        ax.semilogy(hz[1:], ta.psd[1:, i], lw=1.0, ls="--", label="table")
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_title(name, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("PSD per unit gust variance")
+    axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return fig
 

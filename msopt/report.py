@@ -178,7 +178,7 @@ def _compare_html(c: dict) -> list[str]:
     return parts
 
 
-def _gust_html(g: dict) -> list[str]:
+def _gust_html(g: dict, outputs: dict) -> list[str]:
     """The gust study: peak loads per gradient and their envelope, model against the
     table's frequency-domain solution, and the turbulence RMS values (A-bar) and N0."""
     parts = ["<h2>Gust loads</h2>",
@@ -201,6 +201,9 @@ def _gust_html(g: dict) -> list[str]:
                              for n, c in g["continuous"].items()],
                             ["output", "A-bar (model)", "A-bar (table)", "error (%)",
                              "N0 model (Hz)", "N0 table (Hz)"]))
+    parts += _figures(outputs, (("figure_gust_histories", "Time histories of the first "
+                                 "load output and its peak per gradient"),
+                                ("figure_gust_spectra", "Spectra in von Karman turbulence")))
     return parts
 
 
@@ -228,7 +231,8 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
     outputs : dict
         Files written by the build (``BuildResult.outputs``); the PNG figures under
         ``figure_fit_curves``, ``figure_column_errors``, ``figure_vg_vf``,
-        ``figure_root_locus`` and ``figure_compare``, where present, are embedded.
+        ``figure_root_locus``, ``figure_compare``, ``figure_gust_histories`` and
+        ``figure_gust_spectra``, where present, are embedded.
 
     Returns
     -------
@@ -240,7 +244,7 @@ def write_report(outdir: Path, summary: dict, outputs: dict) -> Path:
     if s.get("compare"):
         parts += _compare_html(s["compare"])
     if s.get("gust"):
-        parts += _gust_html(s["gust"])
+        parts += _gust_html(s["gust"], outputs)
     parts += _run_html(s)
     doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>msopt report</title>"
            f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>")
