@@ -641,7 +641,8 @@ def checks_step(spec: BuildSpec, inputs: BuildInputs, fit, pk, progress) -> dict
 def gust_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
     """The ``[gust]`` study: discrete gusts and turbulence of the problem's load outputs
     (``Problem.loads``) and the file's sensors, the model at the reference speed against
-    the table (:meth:`~msopt.sections.GustSection.study`).
+    the table (:meth:`~msopt.sections.GustSection.study`); with actuators and control
+    gains the discrete gusts also with the loop closed.
 
     Parameters
     ----------
@@ -672,7 +673,13 @@ def gust_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
             raise ValueError(f"[gust]: the problem's loads and the [[sensors]] share names: "
                              f"{sorted(n for n in set(names) if names.count(n) > 1)}")
         model = ase_model(fit, p.structure, inputs.flight, sensors=outs, hinge_outputs=False)
-        return spec.gust.study(model, p.aero, p.structure, outs)
+        loop = None
+        if inputs.actuators and spec.control.gains is not None:
+            from .gust import GustLoop
+
+            loop = GustLoop(feedback=tuple(inputs.sensors), actuators=tuple(inputs.actuators),
+                            gains=np.atleast_2d(np.asarray(spec.control.gains, dtype=float)))
+        return spec.gust.study(model, p.aero, p.structure, outs, loop=loop)
 
     return _step("gust (discrete gusts and turbulence, model against table)", do_gust,
                  progress)

@@ -638,6 +638,13 @@ def _gust_lines(g: dict) -> list[str]:
         worst = max(abs(r["peaks"][name]["error_pct"]) for r in rows)
         lines.append(f"  {name:20s} {e['model']:11.5g} {e['table']:11.5g} "
                      f"{e['error_pct']:+6.2f} % (largest per gradient {worst:.2f} %)")
+    closed = g.get("discrete_closed_loop") or []
+    if closed:
+        lines.append("closed loop: largest peak per output over the gradients, model / table:")
+        for name in g["envelope"]:
+            m = max(r["peaks"][name]["model"] for r in closed)
+            t = max(r["peaks"][name]["table"] for r in closed)
+            lines.append(f"  {name:20s} {m:11.5g} {t:11.5g} {100 * (m / t - 1):+6.2f} %")
     if g["continuous"]:
         lines.append("turbulence (von Karman) RMS per unit sigma, model / table / error, N0:")
         for name, c in g["continuous"].items():

@@ -36,7 +36,7 @@ from .flight import FlightCondition
 __all__ = ["reference_gust_velocity", "DiscreteGust", "design_gusts", "GustResponse",
            "model_gust_response", "table_gust_response", "GustLoadRow",
            "discrete_gust_loads", "von_karman_psd", "dryden_psd", "TurbulenceResponse",
-           "turbulence_response", "GustStudy", "gust_study", "pratt_load_factor",
+           "turbulence_response", "GustStudy", "gust_study", "GustLoop", "pratt_load_factor",
            "CS25_GRADIENTS_M"]
 
 CS25_GRADIENTS_M = (9.0, 107.0)
@@ -263,7 +263,11 @@ class GustResponse:
 
 
 def _time_grid(gust: DiscreteGust, flight: FlightCondition, settle: float, dt: float):
-    n = int(np.ceil((gust.duration(flight.V) + settle) / dt)) + 1
+    return _time_grid_V(gust, flight.V, settle, dt)
+
+
+def _time_grid_V(gust: DiscreteGust, V: float, settle: float, dt: float):
+    n = int(np.ceil((gust.duration(V) + settle) / dt)) + 1
     return dt * np.arange(n)
 
 
@@ -276,17 +280,18 @@ def _gust_inputs(model) -> tuple[int, int]:
     return j, model.input_labels.index("w_dot[" + names[0][2:])
 
 
-def _check_stable(model) -> None:
-    """A ValueError when the model has a growing root: a gust response then grows
-    without bound and its peaks mean nothing."""
-    ev = model.eigenvalues()
+def _check_stable(system, V: float | None = None) -> None:
+    """A ValueError when the system (an ASEModel or a closed loop) has a growing root: a
+    gust response then grows without bound and its peaks mean nothing."""
+    ev = np.linalg.eigvals(np.asarray(system.A))
+    V = system.flight.V if V is None else V
     scale = float(np.abs(ev).max()) if ev.size else 1.0
     bad = ev[ev.real > 1e-9 * scale]
     if bad.size:
         e = bad[np.argmax(bad.real)]
-        raise ValueError(f"the model is unstable at V = {model.flight.V:g} (eigenvalue "
-                         f"{e.real:.4g}{e.imag:+.4g}j): a gust response needs a stable "
-                         f"flight condition (below the flutter speed)")
+        raise ValueError(f"the model is unstable at V = {V:g} (eigenvalue {e.real:.4g}"
+                         f"{e.imag:+.4g}j): a gust response needs a stable flight "
+                         f"condition (below the flutter speed, and a stable loop)")
 
 
 def model_gust_response(model, gust: DiscreteGust, *, settle: float, dt: float,
@@ -311,51 +316,144 @@ def model_gust_response(model, gust: DiscreteGust, *, settle: float, dt: float,
     -------
     GustResponse
     """
+    _check_stable(model)
+    return _simulate(model, model.flight.V, gust, settle=settle, dt=dt, outputs=outputs)
+
+
+def _simulate(system, V: float, gust: DiscreteGust, *, settle: float, dt: float,
+              outputs=None) -> GustResponse:
+    """Time integration (first-order hold) of a system with named signals (an ASEModel
+    or a python-control StateSpace) driven by the gust's ``w`` and ``w'``."""
     from scipy.signal import lsim
 
-    _check_stable(model)
-    flight = model.flight
-    t = _time_grid(gust, flight, settle, dt)
-    j, j_dot = _gust_inputs(model)
-    w, w_dot = gust.velocity(t, flight.V)
-    u = np.zeros((t.size, len(model.input_labels)))
+    t = _time_grid_V(gust, V, settle, dt)
+    j, j_dot = _gust_inputs(system)
+    w, w_dot = gust.velocity(t, V)
+    labels = list(system.input_labels)
+    u = np.zeros((t.size, len(labels)))
     u[:, j], u[:, j_dot] = w, w_dot
-    names = list(model.output_labels) if outputs is None else list(outputs)
-    rows = [model.output_labels.index(n) for n in names]
-    _, y, _ = lsim((model.A, model.B, model.C[rows], model.D[rows]), u, t, interp=True)
+    out_labels = list(system.output_labels)
+    names = out_labels if outputs is None else list(outputs)
+    rows = [out_labels.index(n) for n in names]
+    A, B = np.asarray(system.A), np.asarray(system.B)
+    C, D = np.asarray(system.C)[rows], np.asarray(system.D)[rows]
+    _, y, _ = lsim((A, B, C, D), u, t, interp=True)
     return GustResponse(t=t, w=w, outputs=np.atleast_2d(y.T).T, labels=tuple(names))
 
 
-def _table_transfer(data, structure, flight, sensors, omega):
+def _table_transfer(data, structure, flight, sensors, omega, *, controls: bool = False):
     """Outputs per unit gust velocity from the table, ``(n_omega, n_out)``: at each
     frequency ``(-omega^2 M + i omega B + K - q Q_ss(ik)) xi = (q / V) Q_sg(ik)`` with
     ``Q_ss`` interpolated as by the p-k method (:class:`~msopt.interp.QInterpolator`)
-    and the gust column by a cubic spline in k; zero above the table's ``k_max``, where
-    the table says nothing."""
+    and the gust (and control) columns by cubic splines in k; zero above the table's
+    ``k_max``, where the table says nothing. With ``controls`` also the outputs per unit
+    deflection of each surface (``q Q_sc + omega^2 M_sc``), ``(n_omega, n_out, n_c)``."""
     from scipy.interpolate import CubicSpline
 
     from .interp import QInterpolator
 
-    n_s, V, q, b = data.n_s, flight.V, flight.q, data.b
-    j = data.n_s + data.n_c  # the gust column
+    n_s, n_c, V, q, b = data.n_s, data.n_c, flight.V, flight.q, data.b
     Qss = QInterpolator(data)
-    g = np.asarray(data.Q)[:, :n_s, j]
-    g_re = CubicSpline(data.k, g.real, axis=0)
-    g_im = CubicSpline(data.k, g.imag, axis=0)
+    cols = np.asarray(data.Q)[:, :n_s, n_s : n_s + n_c + 1]  # controls, then the gust
+    c_re = CubicSpline(data.k, cols.real, axis=0)
+    c_im = CubicSpline(data.k, cols.imag, axis=0)
+    Msc = structure.Msc if n_c and structure.Msc is not None else np.zeros((n_s, n_c))
     psi = np.array([s.psi for s in sensors])
     order = {"displacement": 0, "velocity": 1, "acceleration": 2}
     powers = np.array([order[s.kind] for s in sensors])
     kmax = float(data.k[-1])
-    out = np.zeros((omega.size, len(sensors)), dtype=complex)
+    Hw = np.zeros((omega.size, len(sensors)), dtype=complex)
+    Hd = np.zeros((omega.size, len(sensors), n_c), dtype=complex)
     for i, w in enumerate(omega):
         k = w * b / V
         if k > kmax:
             continue
         C = -(w**2) * structure.M + 1j * w * structure.B + structure.K - q * Qss(k)
         kk = max(k, float(data.k[0])) if data.k[0] > 0 and k < data.k[0] else k
-        f = (q / V) * (g_re(kk) + 1j * g_im(kk))
-        out[i] = (psi @ np.linalg.solve(C, f)) * (1j * w) ** powers
-    return out
+        Qc = c_re(kk) + 1j * c_im(kk)
+        rhs = np.hstack([q * Qc[:, :n_c] + w**2 * Msc, (q / V) * Qc[:, n_c:]])
+        y = (psi @ np.linalg.solve(C, rhs)) * ((1j * w) ** powers)[:, None]
+        Hw[i], Hd[i] = y[:, -1], y[:, :n_c]
+    return (Hw, Hd) if controls else Hw
+
+
+@dataclass(frozen=True)
+class GustLoop:
+    """A static control law closed around the model for the gust response: the surface
+    commands ``delta_cmd = gains @ y_f`` of the feedback sensors, through the actuators.
+
+    Parameters
+    ----------
+    feedback : tuple of Sensor
+        The sensors the law reads (outputs of the model by name).
+    actuators : tuple of Actuator
+        One per control surface.
+    gains : ndarray, shape (n_c, n_feedback)
+        The static law.
+    """
+
+    feedback: tuple
+    actuators: tuple
+    gains: np.ndarray
+
+    def system(self, model):
+        """The closed loop around ``model`` (:func:`msopt.ase.closed_loop`).
+
+        Parameters
+        ----------
+        model : ASEModel
+            The open-loop model, with the feedback sensors among its outputs.
+
+        Returns
+        -------
+        control.StateSpace
+        """
+        import control
+
+        from .ase import closed_loop
+
+        names = [s.name for s in self.feedback]
+        surfaces = [u[len("delta["):-1] for u in model.input_labels[: model.n_c]]
+        K = control.ss([], [], [], np.atleast_2d(self.gains), inputs=names,
+                       outputs=[f"delta_cmd[{s}]" for s in surfaces], name="law")
+        return closed_loop(model, list(self.actuators), K)
+
+    def table_transfer(self, data, structure, flight, sensors, omega):
+        """Outputs per unit gust velocity of the table with the loop closed in the
+        frequency domain: ``delta = (I - A K G_fd)^-1 A K G_fw`` (``A`` the actuators,
+        ``K`` the gains, ``G_f`` the feedback sensors' responses to the gust and to each
+        surface), then ``y = G_w + G_d delta``.
+
+        Parameters
+        ----------
+        data : AeroData
+            The table.
+        structure : Structure
+            ``M, B, K, Msc``.
+        flight : FlightCondition
+            Density and speed.
+        sensors : sequence of Sensor
+            The outputs.
+        omega : ndarray
+            Frequencies.
+
+        Returns
+        -------
+        ndarray, shape (n_omega, n_out)
+        """
+        Gw, Gd = _table_transfer(data, structure, flight, sensors, omega, controls=True)
+        Fw, Fd = _table_transfer(data, structure, flight, self.feedback, omega,
+                                 controls=True)
+        K = np.atleast_2d(np.asarray(self.gains, dtype=float))
+        out = np.empty_like(Gw)
+        n_c = data.n_c
+        for i, w in enumerate(omega):
+            s = 1j * w
+            A = np.diag([a.a0 / (s**3 + a.a2 * s**2 + a.a1 * s + a.a0) for a in self.actuators])
+            AK = A @ K
+            delta = np.linalg.solve(np.eye(n_c) - AK @ Fd[i], AK @ Fw[i])
+            out[i] = Gw[i] + Gd[i] @ delta
+        return out
 
 
 def _fft_grid(t: np.ndarray, dt: float, window: float | None) -> tuple[int, np.ndarray]:
@@ -375,9 +473,12 @@ def _static_limit(H: np.ndarray) -> np.ndarray:
     return H
 
 
-def _table_on_grid(data, structure, flight, sensors, omega) -> np.ndarray:
+def _table_on_grid(data, structure, flight, sensors, omega, loop=None) -> np.ndarray:
     H = np.zeros((omega.size, len(sensors)), dtype=complex)
-    H[1:] = _table_transfer(data, structure, flight, sensors, omega[1:])
+    if loop is None:
+        H[1:] = _table_transfer(data, structure, flight, sensors, omega[1:])
+    else:
+        H[1:] = loop.table_transfer(data, structure, flight, sensors, omega[1:])
     return _static_limit(H)
 
 
@@ -464,15 +565,16 @@ class GustLoadRow:
 
 
 def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float,
-                        dt: float, window: float | None = None,
-                        executor=None) -> tuple[GustLoadRow, ...]:
+                        dt: float, window: float | None = None, executor=None,
+                        loop: GustLoop | None = None) -> tuple[GustLoadRow, ...]:
     """Peak loads of each gust from the model (time integration) and from the table
-    (frequency domain, the check), on one time grid.
+    (frequency domain, the check), on one time grid; open loop, or with ``loop`` closed
+    around both.
 
     Parameters
     ----------
     model : ASEModel
-        The model, with the sensors among its outputs (by name).
+        The model, with the sensors (and the loop's feedback sensors) among its outputs.
     data : AeroData
         The table the model was fitted to.
     structure : Structure
@@ -489,6 +591,8 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
         FFT window of the table's solution (:func:`table_gust_response`).
     executor : concurrent.futures.Executor, optional
         Runs the model's time integrations (default: in turn, here).
+    loop : GustLoop, optional
+        A control law closed around the model and the table.
 
     Returns
     -------
@@ -497,20 +601,22 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
     """
     gusts = tuple(gusts)
     flight = model.flight
+    system = model if loop is None else loop.system(model)
+    _check_stable(system, flight.V)
     longest = max(gusts, key=lambda g: g.duration(flight.V))
     t = _time_grid(longest, flight, settle, dt)
     names = [s.name for s in sensors]
     settle_all = t[-1] - np.array([g.duration(flight.V) for g in gusts])
+    kw = {"dt": dt, "outputs": names}
     if executor is None:
-        runs = [model_gust_response(model, g, settle=float(s), dt=dt, outputs=names)
+        runs = [_simulate(system, flight.V, g, settle=float(s), **kw)
                 for g, s in zip(gusts, settle_all, strict=True)]
     else:
-        futures = [executor.submit(model_gust_response, model, g, settle=float(s), dt=dt,
-                                   outputs=names)
+        futures = [executor.submit(_simulate, system, flight.V, g, settle=float(s), **kw)
                    for g, s in zip(gusts, settle_all, strict=True)]
         runs = [f.result() for f in futures]
     n, omega = _fft_grid(t, dt, window)
-    H = _table_on_grid(data, structure, flight, sensors, omega)
+    H = _table_on_grid(data, structure, flight, sensors, omega, loop)
     rows = []
     for g, run in zip(gusts, runs, strict=True):
         y = _from_spectrum(H, g, flight, omega, n, t, dt)
@@ -686,6 +792,8 @@ class GustStudy:
     turbulence : dict
         ``"model"`` and ``"table"``: the :class:`TurbulenceResponse` (with spectra);
         empty without turbulence.
+    closed_loop : tuple of GustLoadRow
+        The discrete gusts with the control law closed (empty without one).
     """
 
     rows: tuple
@@ -693,6 +801,7 @@ class GustStudy:
     dt: float
     scale_length: float
     turbulence: dict = field(default_factory=dict, repr=False)
+    closed_loop: tuple = ()
 
     def envelope(self) -> dict:
         """Output name -> the largest peak over the gusts, model and table, and the
@@ -706,17 +815,21 @@ class GustStudy:
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (``summary.json``'s ``gust``)."""
-        return {"discrete": [{"gradient": r.gradient, "amplitude": r.amplitude,
-                              "peaks": {n: {"model": r.model[n], "table": r.table[n],
-                                            "error_pct": r.error_pct[n]} for n in r.model}}
-                             for r in self.rows],
-                "envelope": self.envelope(), "continuous": self.continuous,
-                "dt": self.dt, "scale_length": self.scale_length}
+        return {"discrete": _rows_dict(self.rows), "envelope": self.envelope(),
+                "discrete_closed_loop": _rows_dict(self.closed_loop),
+                "continuous": self.continuous, "dt": self.dt,
+                "scale_length": self.scale_length}
+
+
+def _rows_dict(rows) -> list:
+    return [{"gradient": r.gradient, "amplitude": r.amplitude,
+             "peaks": {n: {"model": r.model[n], "table": r.table[n],
+                           "error_pct": r.error_pct[n]} for n in r.model}} for r in rows]
 
 
 def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: float,
                window: float | None = None, scale_length: float | None = None,
-               executor=None) -> GustStudy:
+               executor=None, loop: GustLoop | None = None) -> GustStudy:
     """Discrete gusts (:func:`discrete_gust_loads`) and, with ``scale_length``, von
     Karman turbulence (:func:`turbulence_response`, integrated up to the table's
     ``k_max``) of the outputs ``sensors``, model against table.
@@ -743,6 +856,9 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
         Turbulence scale length (data length unit); None: no turbulence.
     executor : concurrent.futures.Executor, optional
         Runs the time integrations.
+    loop : GustLoop, optional
+        A control law: the discrete gusts are also run with it closed
+        (``GustStudy.closed_loop``).
 
     Returns
     -------
@@ -751,6 +867,9 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
     _check_stable(model)
     rows = discrete_gust_loads(model, data, structure, gusts, sensors, settle=settle, dt=dt,
                                window=window, executor=executor)
+    closed = () if loop is None else discrete_gust_loads(
+        model, data, structure, gusts, sensors, settle=settle, dt=dt, window=window,
+        executor=executor, loop=loop)
     cont, res = {}, {}
     if scale_length is not None:
         V = model.flight.V
@@ -765,4 +884,5 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
                     "n0_model": float(mo.n0[i]), "n0_table": float(ta.n0[i])}
                 for i, n in enumerate(names)}
     return GustStudy(rows=rows, continuous=cont, dt=float(dt),
-                     scale_length=float(scale_length or 0.0), turbulence=res)
+                     scale_length=float(scale_length or 0.0), turbulence=res,
+                     closed_loop=closed)

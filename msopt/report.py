@@ -193,6 +193,14 @@ def _gust_html(g: dict, outputs: dict) -> list[str]:
     parts.append(_table([[n, e["model"], e["table"], e["error_pct"]]
                          for n, e in g["envelope"].items()],
                         ["envelope", "model", "table", "error (%)"]))
+    if g.get("discrete_closed_loop"):
+        parts.append("<p>With the control law closed (model and table alike):</p>")
+        parts.append(_table([[r["gradient"], r["amplitude"]]
+                             + [r["peaks"][n][key] for n in names
+                                for key in ("model", "error_pct")]
+                             for r in g["discrete_closed_loop"]],
+                            ["H", "U_ds"] + [f"{n} {lab}" for n in names
+                                             for lab in ("(model)", "error (%)")]))
     if g["continuous"]:
         parts.append("<p>von Karman turbulence: RMS per unit RMS gust velocity (A-bar) and "
                      "characteristic frequency N0.</p>")

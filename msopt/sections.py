@@ -738,7 +738,7 @@ class GustSection:
         return design_gusts(self.gradients, altitude_m=self.altitude, density_ratio=ratio,
                             Fg=self.Fg, metre=metre)
 
-    def study(self, model, data, structure, sensors, *, executor=None):
+    def study(self, model, data, structure, sensors, *, executor=None, loop=None):
         """Run the gust study of this section (:func:`msopt.gust.gust_study`).
 
         Parameters
@@ -753,6 +753,8 @@ class GustSection:
             The outputs.
         executor : concurrent.futures.Executor, optional
             Runs the time integrations.
+        loop : GustLoop, optional
+            A control law closed around the model and the table for the discrete gusts.
 
         Returns
         -------
@@ -769,7 +771,7 @@ class GustSection:
             f_max = float(data.k[-1]) * flight.V / (2 * np.pi * data.b)
             dt = min(shortest / 40.0, 1.0 / (20.0 * f_max))
         return gust_study(model, data, structure, gusts, sensors, settle=self.settle, dt=dt,
-                          window=self.window, executor=executor,
+                          window=self.window, executor=executor, loop=loop,
                           scale_length=self.scale_length * metre if self.turbulence
                           else None)
 

@@ -9,6 +9,7 @@ CS-25.341(b) (von Karman spectrum, L = 762 m).
 """
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -284,3 +285,63 @@ def test_gust_column_fit_quality_per_term(tr):
     assert e["pitch"]["max_rel_error"] == pytest.approx(err.max() / np.abs(d.Q[:, i, j]).max())
     assert e["pitch"]["k"] == d.k[np.argmax(err)]
     assert fit.summary()["gust_term_errors"] == fit.gust_term_errors()
+
+
+def test_closed_loop_gust_loads(tr):
+    """Gust load alleviation: symmetric ailerons from the c.g. acceleration through
+    third-order actuators, closed around the model (python-control interconnection) and
+    around the table (frequency domain); zero gains give the open loop exactly."""
+    from msopt.devices import Actuator
+    from msopt.gust import GustLoop
+
+    p, _, fit, fc, _ = tr
+    loads = list(p.loads)
+    model = ase_model(fit, p.structure, fc, sensors=loads, hinge_outputs=False)
+    gusts = design_gusts([9.0, 30.0, 60.0, 107.0], altitude_m=7500.0,
+                         density_ratio=p.rho / 1.225)
+    kw = {"settle": 3.0, "dt": 0.002, "window": 60.0}
+    acts = (Actuator.from_poles(100.0, 150.0, 0.6),) * 5
+    cg = tuple(s for s in loads if s.name == "cg_acceleration")
+    open_rows = discrete_gust_loads(model, p.aero, p.structure, gusts, loads, **kw)
+    zero = GustLoop(feedback=cg, actuators=acts, gains=np.zeros((5, 1)))
+    for a, b in zip(open_rows, discrete_gust_loads(model, p.aero, p.structure, gusts, loads,
+                                                   loop=zero, **kw), strict=True):
+        for n in a.model:
+            assert b.model[n] == pytest.approx(a.model[n], rel=1e-6)
+            assert b.table[n] == pytest.approx(a.table[n], rel=1e-9)
+    gains = np.zeros((5, 1))
+    gains[:2, 0] = -0.01  # ailerons up for an upward acceleration (trailing edge down > 0)
+    loop = GustLoop(feedback=cg, actuators=acts, gains=gains)
+    closed = discrete_gust_loads(model, p.aero, p.structure, gusts, loads, loop=loop, **kw)
+    err = [r.error_pct["wing_root_bending"] for r in closed]
+    print("closed loop, wing-root bending model vs table (%):", np.round(err, 2))
+    assert max(abs(e) for e in err) < 3.0
+    for a, b in zip(open_rows, closed, strict=True):  # the law relieves the wing root
+        assert b.table["wing_root_bending"] < 0.9 * a.table["wing_root_bending"]
+
+
+def test_build_closes_the_loop_for_gusts(tmp_path):
+    """The transport's problem file with a c.g. accelerometer, actuators and a gain: the
+    build's gust study has closed-loop rows (model against table) besides the open ones."""
+    from msopt.build import build
+    from msopt.problemfile import parse_spec
+
+    phi = 1.0 / np.sqrt(transport.modes().mass)
+    psi = ", ".join([repr(float(phi))] + ["0.0"] * 19)
+    acts = "".join(f'[[actuators]]\nsurface = "{s}"\nreal_pole = 100.0\nomega = 150.0\n'
+                   f"zeta = 0.6\n" for s in ("aileron_L", "aileron_R", "elevator_L",
+                                             "elevator_R", "rudder"))
+    base = Path(transport.__file__).with_suffix(".toml").read_text()
+    base = base.replace('[flutter]\nmethods = ["pk", "statespace"]', '[flutter]\nmethods = ["pk"]')
+    base = base.replace("altitude = 7500.0", "altitude = 7500.0\ngradients = [9.0, 60.0]\n"
+                        "turbulence = false")
+    extra = (f'\n[[sensors]]\nname = "cg_acc"\npsi = [{psi}]\nkind = "acceleration"\n'
+             + acts + "[control]\ngains = [[-0.01], [-0.01], [0.0], [0.0], [0.0]]\n")
+    spec = parse_spec(base + extra, base_dir=tmp_path)
+    res = build(spec, out=tmp_path / "out")
+    g = res.summary["gust"]
+    assert len(g["discrete"]) == 2 and len(g["discrete_closed_loop"]) == 2
+    for r_open, r_closed in zip(g["discrete"], g["discrete_closed_loop"], strict=True):
+        c = r_closed["peaks"]["wing_root_bending"]
+        assert abs(c["error_pct"]) < 3.0
+        assert c["table"] < 0.9 * r_open["peaks"]["wing_root_bending"]["table"]
