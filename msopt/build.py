@@ -672,7 +672,8 @@ def gust_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
         if len(set(names)) != len(names):
             raise ValueError(f"[gust]: the problem's loads and the [[sensors]] share names: "
                              f"{sorted(n for n in set(names) if names.count(n) > 1)}")
-        model = ase_model(fit, p.structure, inputs.flight, sensors=outs, hinge_outputs=False)
+        model = ase_model(fit, p.structure, inputs.flight, sensors=outs,
+                          hinge_outputs=spec.gust.hinge_moments)
         loop = None
         if inputs.actuators and spec.control.gains is not None:
             from .gust import GustLoop

@@ -635,16 +635,22 @@ def _gust_lines(g: dict) -> list[str]:
     lines = [f"{len(rows)} gradients, H = {rows[0]['gradient']:g} to "
              f"{rows[-1]['gradient']:g}; envelope of the peaks, model / table / error:"]
     for name, e in g["envelope"].items():
-        worst = max(abs(r["peaks"][name]["error_pct"]) for r in rows)
+        errs = [abs(r["peaks"][name]["error_pct"]) for r in rows
+                if r["peaks"][name]["error_pct"] is not None]
+        if e["error_pct"] is None or not errs:
+            lines.append(f"  {name:20s} {e['model']:11.5g} {e['table']:11.5g}  (zero in the "
+                         f"table: symmetry)")
+            continue
         lines.append(f"  {name:20s} {e['model']:11.5g} {e['table']:11.5g} "
-                     f"{e['error_pct']:+6.2f} % (largest per gradient {worst:.2f} %)")
+                     f"{e['error_pct']:+6.2f} % (largest per gradient {max(errs):.2f} %)")
     closed = g.get("discrete_closed_loop") or []
     if closed:
         lines.append("closed loop: largest peak per output over the gradients, model / table:")
         for name in g["envelope"]:
             m = max(r["peaks"][name]["model"] for r in closed)
             t = max(r["peaks"][name]["table"] for r in closed)
-            lines.append(f"  {name:20s} {m:11.5g} {t:11.5g} {100 * (m / t - 1):+6.2f} %")
+            if g["envelope"][name]["error_pct"] is not None:
+                lines.append(f"  {name:20s} {m:11.5g} {t:11.5g} {100 * (m / t - 1):+6.2f} %")
     if g["continuous"]:
         lines.append("turbulence (von Karman) RMS per unit sigma, model / table / error, N0:")
         for name, c in g["continuous"].items():
@@ -674,7 +680,7 @@ def _cmd_gust(args) -> int:
     if V is None or problem.rho is None:
         raise ValueError("give --velocity (and a problem with rho): the model's speed")
     model = ase_model(fit, problem.structure, FlightCondition(problem.rho, V),
-                      sensors=list(problem.loads), hinge_outputs=False)
+                      sensors=list(problem.loads), hinge_outputs=gs.hinge_moments)
     show("gusts and turbulence: model against table")
     try:
         study = gs.study(model, problem.aero, problem.structure, list(problem.loads))

@@ -37,6 +37,7 @@ __all__ = ["reference_gust_velocity", "DiscreteGust", "design_gusts", "GustRespo
            "model_gust_response", "table_gust_response", "GustLoadRow",
            "discrete_gust_loads", "von_karman_psd", "dryden_psd", "TurbulenceResponse",
            "turbulence_response", "GustStudy", "gust_study", "GustLoop", "pratt_load_factor",
+           "hinge_labels",
            "CS25_GRADIENTS_M"]
 
 CS25_GRADIENTS_M = (9.0, 107.0)
@@ -341,38 +342,68 @@ def _simulate(system, V: float, gust: DiscreteGust, *, settle: float, dt: float,
     return GustResponse(t=t, w=w, outputs=np.atleast_2d(y.T).T, labels=tuple(names))
 
 
-def _table_transfer(data, structure, flight, sensors, omega, *, controls: bool = False):
+def hinge_labels(data) -> list[str]:
+    """The names of the hinge-moment outputs (as :func:`msopt.ase.ase_model` has them).
+
+    Parameters
+    ----------
+    data : AeroData
+        The table.
+
+    Returns
+    -------
+    list of str
+    """
+    return [f"hinge[{data.row_labels[data.n_s + i]}]" for i in range(data.n_h)]
+
+
+def _table_transfer(data, structure, flight, sensors, omega, *, controls: bool = False,
+                    hinges: bool = False):
     """Outputs per unit gust velocity from the table, ``(n_omega, n_out)``: at each
     frequency ``(-omega^2 M + i omega B + K - q Q_ss(ik)) xi = (q / V) Q_sg(ik)`` with
     ``Q_ss`` interpolated as by the p-k method (:class:`~msopt.interp.QInterpolator`)
-    and the gust (and control) columns by cubic splines in k; zero above the table's
-    ``k_max``, where the table says nothing. With ``controls`` also the outputs per unit
-    deflection of each surface (``q Q_sc + omega^2 M_sc``), ``(n_omega, n_out, n_c)``."""
+    and the other blocks by cubic splines in k; zero above the table's ``k_max``, where
+    the table says nothing. With ``hinges`` the hinge moments follow the sensors
+    (Eq. 13 in the frequency domain: ``(q Q_hs + omega^2 M_sc^T) xi + (q/V) Q_hg w``,
+    and ``q Q_hc + omega^2 M_cc`` per unit deflection). With ``controls`` also the
+    outputs per unit deflection of each surface (``q Q_sc + omega^2 M_sc`` on the
+    structure), ``(n_omega, n_out, n_c)``."""
     from scipy.interpolate import CubicSpline
 
     from .interp import QInterpolator
 
     n_s, n_c, V, q, b = data.n_s, data.n_c, flight.V, flight.q, data.b
+    n_h = data.n_h if hinges else 0
     Qss = QInterpolator(data)
-    cols = np.asarray(data.Q)[:, :n_s, n_s : n_s + n_c + 1]  # controls, then the gust
-    c_re = CubicSpline(data.k, cols.real, axis=0)
-    c_im = CubicSpline(data.k, cols.imag, axis=0)
+    Qall = np.asarray(data.Q)
+    cols = Qall[:, : n_s + n_h, n_s : n_s + n_c + 1]  # control columns, then the gust
+    hs = Qall[:, n_s : n_s + n_h, :n_s]  # hinge rows on the structural columns
+    sp = [CubicSpline(data.k, a, axis=0) for a in (cols.real, cols.imag, hs.real, hs.imag)]
     Msc = structure.Msc if n_c and structure.Msc is not None else np.zeros((n_s, n_c))
-    psi = np.array([s.psi for s in sensors])
+    Mcc = structure.Mcc if n_h and structure.Mcc is not None else np.zeros((n_c, n_c))
+    psi = np.array([s.psi for s in sensors]).reshape(len(sensors), n_s)
     order = {"displacement": 0, "velocity": 1, "acceleration": 2}
-    powers = np.array([order[s.kind] for s in sensors])
+    powers = np.array([order[s.kind] for s in sensors], dtype=int)
     kmax = float(data.k[-1])
-    Hw = np.zeros((omega.size, len(sensors)), dtype=complex)
-    Hd = np.zeros((omega.size, len(sensors), n_c), dtype=complex)
+    n_out = len(sensors) + n_h
+    Hw = np.zeros((omega.size, n_out), dtype=complex)
+    Hd = np.zeros((omega.size, n_out, n_c), dtype=complex)
     for i, w in enumerate(omega):
         k = w * b / V
         if k > kmax:
             continue
         C = -(w**2) * structure.M + 1j * w * structure.B + structure.K - q * Qss(k)
         kk = max(k, float(data.k[0])) if data.k[0] > 0 and k < data.k[0] else k
-        Qc = c_re(kk) + 1j * c_im(kk)
-        rhs = np.hstack([q * Qc[:, :n_c] + w**2 * Msc, (q / V) * Qc[:, n_c:]])
-        y = (psi @ np.linalg.solve(C, rhs)) * ((1j * w) ** powers)[:, None]
+        Qc = sp[0](kk) + 1j * sp[1](kk)
+        rhs = np.hstack([q * Qc[:n_s, :n_c] + w**2 * Msc, (q / V) * Qc[:n_s, n_c:]])
+        xi = np.linalg.solve(C, rhs)
+        y = (psi @ xi) * ((1j * w) ** powers)[:, None]
+        if n_h:
+            Qh = sp[2](kk) + 1j * sp[3](kk)
+            T = (q * Qh + w**2 * Msc.T) @ xi
+            T[:, :n_c] += q * Qc[n_s:, :n_c] + w**2 * Mcc
+            T[:, n_c:] += (q / V) * Qc[n_s:, n_c:]
+            y = np.vstack([y, T])
         Hw[i], Hd[i] = y[:, -1], y[:, :n_c]
     return (Hw, Hd) if controls else Hw
 
@@ -418,7 +449,7 @@ class GustLoop:
                        outputs=[f"delta_cmd[{s}]" for s in surfaces], name="law")
         return closed_loop(model, list(self.actuators), K)
 
-    def table_transfer(self, data, structure, flight, sensors, omega):
+    def table_transfer(self, data, structure, flight, sensors, omega, *, hinges=False):
         """Outputs per unit gust velocity of the table with the loop closed in the
         frequency domain: ``delta = (I - A K G_fd)^-1 A K G_fw`` (``A`` the actuators,
         ``K`` the gains, ``G_f`` the feedback sensors' responses to the gust and to each
@@ -436,12 +467,15 @@ class GustLoop:
             The outputs.
         omega : ndarray
             Frequencies.
+        hinges : bool
+            The hinge moments after the sensors.
 
         Returns
         -------
         ndarray, shape (n_omega, n_out)
         """
-        Gw, Gd = _table_transfer(data, structure, flight, sensors, omega, controls=True)
+        Gw, Gd = _table_transfer(data, structure, flight, sensors, omega, controls=True,
+                                 hinges=hinges)
         Fw, Fd = _table_transfer(data, structure, flight, self.feedback, omega,
                                  controls=True)
         K = np.atleast_2d(np.asarray(self.gains, dtype=float))
@@ -473,12 +507,14 @@ def _static_limit(H: np.ndarray) -> np.ndarray:
     return H
 
 
-def _table_on_grid(data, structure, flight, sensors, omega, loop=None) -> np.ndarray:
-    H = np.zeros((omega.size, len(sensors)), dtype=complex)
+def _table_on_grid(data, structure, flight, sensors, omega, loop=None,
+                   hinges=False) -> np.ndarray:
+    H = np.zeros((omega.size, len(sensors) + (data.n_h if hinges else 0)), dtype=complex)
     if loop is None:
-        H[1:] = _table_transfer(data, structure, flight, sensors, omega[1:])
+        H[1:] = _table_transfer(data, structure, flight, sensors, omega[1:], hinges=hinges)
     else:
-        H[1:] = loop.table_transfer(data, structure, flight, sensors, omega[1:])
+        H[1:] = loop.table_transfer(data, structure, flight, sensors, omega[1:],
+                                    hinges=hinges)
     return _static_limit(H)
 
 
@@ -548,7 +584,8 @@ class GustLoadRow:
     table : dict
         Output name -> peak absolute value from the table's frequency-domain solution.
     error_pct : dict
-        Output name -> ``100 (model / table - 1)``.
+        Output name -> ``100 (model / table - 1)``; None where the table's peak is zero
+        to round-off (an antisymmetric output of a symmetric gust).
     response : GustResponse, optional
         The model's time histories.
     table_response : GustResponse, optional
@@ -564,9 +601,24 @@ class GustLoadRow:
     table_response: GustResponse | None = field(default=None, repr=False)
 
 
+def _errors(model: dict, table: dict) -> dict:
+    """``100 (model / table - 1)`` per output; None where the table's value is zero to
+    round-off (below 1e-9 of the largest of its group: the hinge moments together, each
+    other output alone), e.g. an antisymmetric output of a symmetric gust."""
+    def group(name):
+        return "hinge" if name.startswith("hinge[") else name
+
+    scale = {}
+    for n, v in table.items():
+        scale[group(n)] = max(scale.get(group(n), 0.0), v)
+    return {n: (100.0 * (model[n] / table[n] - 1.0) if table[n] > 1e-9 * scale[group(n)]
+                else None) for n in table}
+
+
 def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float,
                         dt: float, window: float | None = None, executor=None,
-                        loop: GustLoop | None = None) -> tuple[GustLoadRow, ...]:
+                        loop: GustLoop | None = None,
+                        hinges: bool = False) -> tuple[GustLoadRow, ...]:
     """Peak loads of each gust from the model (time integration) and from the table
     (frequency domain, the check), on one time grid; open loop, or with ``loop`` closed
     around both.
@@ -593,6 +645,8 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
         Runs the model's time integrations (default: in turn, here).
     loop : GustLoop, optional
         A control law closed around the model and the table.
+    hinges : bool
+        Also the hinge moments (the model's ``hinge[...]`` outputs).
 
     Returns
     -------
@@ -605,7 +659,7 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
     _check_stable(system, flight.V)
     longest = max(gusts, key=lambda g: g.duration(flight.V))
     t = _time_grid(longest, flight, settle, dt)
-    names = [s.name for s in sensors]
+    names = [s.name for s in sensors] + (hinge_labels(data) if hinges else [])
     settle_all = t[-1] - np.array([g.duration(flight.V) for g in gusts])
     kw = {"dt": dt, "outputs": names}
     if executor is None:
@@ -616,15 +670,14 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
                    for g, s in zip(gusts, settle_all, strict=True)]
         runs = [f.result() for f in futures]
     n, omega = _fft_grid(t, dt, window)
-    H = _table_on_grid(data, structure, flight, sensors, omega, loop)
+    H = _table_on_grid(data, structure, flight, sensors, omega, loop, hinges)
     rows = []
     for g, run in zip(gusts, runs, strict=True):
         y = _from_spectrum(H, g, flight, omega, n, t, dt)
         tab = {nm: float(np.abs(y[:, i]).max()) for i, nm in enumerate(names)}
         mod = run.peaks()
         rows.append(GustLoadRow(gradient=g.gradient, amplitude=g.amplitude, model=mod,
-                                table=tab, error_pct={nm: 100.0 * (mod[nm] / tab[nm] - 1.0)
-                                                      for nm in names},
+                                table=tab, error_pct=_errors(mod, tab),
                                 response=run,
                                 table_response=GustResponse(t=run.t, w=run.w, outputs=y,
                                                             labels=tuple(names))))
@@ -806,12 +859,13 @@ class GustStudy:
     def envelope(self) -> dict:
         """Output name -> the largest peak over the gusts, model and table, and the
         error of the model's."""
-        out = {}
-        for name in self.rows[0].model if self.rows else ():
-            m = max(r.model[name] for r in self.rows)
-            t = max(r.table[name] for r in self.rows)
-            out[name] = {"model": m, "table": t, "error_pct": 100.0 * (m / t - 1.0)}
-        return out
+        if not self.rows:
+            return {}
+        names = list(self.rows[0].model)
+        m = {n: max(r.model[n] for r in self.rows) for n in names}
+        t = {n: max(r.table[n] for r in self.rows) for n in names}
+        err = _errors(m, t)
+        return {n: {"model": m[n], "table": t[n], "error_pct": err[n]} for n in names}
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (``summary.json``'s ``gust``)."""
@@ -829,7 +883,8 @@ def _rows_dict(rows) -> list:
 
 def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: float,
                window: float | None = None, scale_length: float | None = None,
-               executor=None, loop: GustLoop | None = None) -> GustStudy:
+               executor=None, loop: GustLoop | None = None,
+               hinges: bool = False) -> GustStudy:
     """Discrete gusts (:func:`discrete_gust_loads`) and, with ``scale_length``, von
     Karman turbulence (:func:`turbulence_response`, integrated up to the table's
     ``k_max``) of the outputs ``sensors``, model against table.
@@ -859,6 +914,9 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
     loop : GustLoop, optional
         A control law: the discrete gusts are also run with it closed
         (``GustStudy.closed_loop``).
+    hinges : bool
+        The discrete gusts also give the hinge moments (the model needs its hinge
+        outputs).
 
     Returns
     -------
@@ -866,10 +924,10 @@ def gust_study(model, data, structure, gusts, sensors, *, settle: float, dt: flo
     """
     _check_stable(model)
     rows = discrete_gust_loads(model, data, structure, gusts, sensors, settle=settle, dt=dt,
-                               window=window, executor=executor)
+                               window=window, executor=executor, hinges=hinges)
     closed = () if loop is None else discrete_gust_loads(
         model, data, structure, gusts, sensors, settle=settle, dt=dt, window=window,
-        executor=executor, loop=loop)
+        executor=executor, loop=loop, hinges=hinges)
     cont, res = {}, {}
     if scale_length is not None:
         V = model.flight.V

@@ -667,6 +667,8 @@ class GustSection:
         Also continuous turbulence (von Karman, RMS and N0 of each output).
     scale_length : float
         Turbulence scale length, metres (CS-25.341(b): 762).
+    hinge_moments : bool
+        The discrete gusts also give the hinge moments (tables with hinge rows).
     """
 
     SECTION = "gust"
@@ -688,6 +690,7 @@ class GustSection:
     window: float = option(60.0, "FFT window of the table's solution (s)", above=0)
     turbulence: bool = option(True, "also von Karman turbulence (RMS, N0)")
     scale_length: float = option(762.0, "turbulence scale length, metres", above=0)
+    hinge_moments: bool = option(True, "also the hinge moments of the discrete gusts")
 
     def __post_init__(self) -> None:
         check_options(self)
@@ -772,6 +775,7 @@ class GustSection:
             dt = min(shortest / 40.0, 1.0 / (20.0 * f_max))
         return gust_study(model, data, structure, gusts, sensors, settle=self.settle, dt=dt,
                           window=self.window, executor=executor, loop=loop,
+                          hinges=self.hinge_moments and data.n_h > 0,
                           scale_length=self.scale_length * metre if self.turbulence
                           else None)
 

@@ -345,3 +345,23 @@ def test_build_closes_the_loop_for_gusts(tmp_path):
         c = r_closed["peaks"]["wing_root_bending"]
         assert abs(c["error_pct"]) < 3.0
         assert c["table"] < 0.9 * r_open["peaks"]["wing_root_bending"]["table"]
+
+
+def test_hinge_moments_of_the_gusts(tr):
+    """Hinge moments (Eq. 13) from the model and from the table's hinge rows: the same on
+    a table made from the fit itself; on the real table within the fit's error of the
+    gust column's hinge terms (gust_term_errors: 21 % on the ailerons' rows); the rudder's
+    is zero in the table of a symmetric gust (no error is given)."""
+    p, stations, fit, fc, model = tr
+    kd = np.r_[p.aero.k[0], np.geomspace(0.003, 2.5, 300)]
+    dense = p.aero.replace(k=kd, Q=fit.evaluate(kd))
+    gusts = design_gusts([9.0, 50.0, 107.0], altitude_m=7500.0, density_ratio=p.rho / 1.225)
+    kw = {"settle": 3.0, "dt": 0.002, "window": 60.0, "hinges": True}
+    for r in discrete_gust_loads(model, dense, p.structure, gusts, stations, **kw):
+        assert max(abs(e) for e in r.error_pct.values()) < 0.5
+    rows = discrete_gust_loads(model, p.aero, p.structure, gusts, stations, **kw)
+    for r in rows:
+        assert r.error_pct["hinge[hinge_rudder]"] is None
+        assert abs(r.error_pct["hinge[hinge_aileron_R]"]) < 10.0
+        assert r.table["hinge[hinge_aileron_L]"] == pytest.approx(
+            r.table["hinge[hinge_aileron_R]"], rel=1e-6)  # a symmetric gust
