@@ -365,3 +365,17 @@ def test_hinge_moments_of_the_gusts(tr):
         assert abs(r.error_pct["hinge[hinge_aileron_R]"]) < 10.0
         assert r.table["hinge[hinge_aileron_L]"] == pytest.approx(
             r.table["hinge[hinge_aileron_R]"], rel=1e-6)  # a symmetric gust
+
+
+def test_gust_sweep_on_an_executor_gives_the_same_numbers(tr):
+    from concurrent.futures import ThreadPoolExecutor
+
+    p, stations, _, _, model = tr
+    gusts = design_gusts([9.0, 40.0, 107.0], altitude_m=7500.0, density_ratio=p.rho / 1.225)
+    kw = {"settle": 1.0, "dt": 0.002, "window": 30.0}
+    serial = discrete_gust_loads(model, p.aero, p.structure, gusts, stations, **kw)
+    with ThreadPoolExecutor(2) as ex:
+        pooled = discrete_gust_loads(model, p.aero, p.structure, gusts, stations,
+                                     executor=ex, **kw)
+    assert [r.model for r in serial] == [r.model for r in pooled]
+    assert [r.table for r in serial] == [r.table for r in pooled]
