@@ -222,8 +222,9 @@ def rigid_kinematics(data: AeroData, low: LowFrequency | None = None, *,
     low : LowFrequency, optional
         The table's limits at k -> 0; default :func:`low_frequency` of ``data``.
     rank_tol : float, optional
-        Singular values of the least-squares ``C`` (dimensionless) above this count
-        towards its rank. Default 1e-4.
+        Singular values of the least-squares ``C``, taken in coordinates where each
+        rigid-body column of ``b slope`` has unit size (so the same in any units and
+        for any scaling of the modes), above this count towards its rank. Default 1e-4.
 
     Returns
     -------
@@ -240,7 +241,13 @@ def rigid_kinematics(data: AeroData, low: LowFrequency | None = None, *,
     n_r = len(R)
     C_ls = np.linalg.lstsq(b * S, Q0, rcond=None)[0]
     U, sig, Vt = np.linalg.svd(C_ls)
-    r = int(min(np.sum(sig > rank_tol), n_r // 2))
+    # the rank in coordinates where each rigid-body column of b S has unit size, so that
+    # it does not depend on the units or the scaling of the modes (C_ij scales as
+    # d_j / d_i when mode i is scaled by d_i)
+    scale = np.abs(b * S).max(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    sig_n = np.linalg.svd(scale[:, None] * C_ls / scale[None, :], compute_uv=False)
+    r = int(min(np.sum(sig_n > rank_tol), n_r // 2))
     if r:
         V = Vt[:r].T  # row space of C (the rotations)
         Ur = U[:, :r] - V @ (V.T @ U[:, :r])  # image moved into the kernel: C^2 = 0
