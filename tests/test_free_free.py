@@ -326,19 +326,20 @@ def test_zero_crossings_count_parity():
 
 
 @pytest.mark.parametrize("name, rank", [("transport", 2), ("fighter", 1)])
-@pytest.mark.parametrize("c", [1e-6, 1e-3, 1e3, 1e6])
+@pytest.mark.parametrize("c", [1e-9, 1e-6, 1e-4, 1e4, 1e6, 1e9])
 def test_rigid_body_rank_does_not_depend_on_mode_scaling(name, rank, c):
     """The rank of the rigid-body kinematics (rotations across the flow: pitch and yaw of
     the transport, pitch of the fighter) is the same when modes are scaled, as by a change
     of length unit (millimetres scale a translation mode's coordinate by 1e3 against a
-    rotation's): every second rigid mode scaled by c, rows and columns of Q."""
+    rotation's): the rotation modes scaled by c, rows and columns of Q."""
     from msopt.rigid import rigid_kinematics
 
     d = problems.load(name).aero
     s = np.ones(d.n_rows)
     sc = np.ones(d.n_cols)
-    for i in d.rigid_modes[1::2]:
-        s[i] = sc[i] = c
+    for i in d.rigid_modes:
+        if d.col_labels[i] in ("pitch", "roll", "yaw"):
+            s[i] = sc[i] = c
     scaled = d.replace(Q=d.Q * s[None, :, None] * sc[None, None, :])
     assert rigid_kinematics(d).rank == rank
     assert rigid_kinematics(scaled).rank == rank
