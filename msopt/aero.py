@@ -24,7 +24,12 @@ __all__ = ["AeroData", "Structure", "Partition", "partition", "rigid_body_modes"
 
 
 def _floats(name: str, a) -> np.ndarray:
-    """``a`` as a float array, or an error naming the field."""
+    """``a`` as a float array, or an error naming the field (complex values are refused,
+    not cast: their imaginary part would be lost)."""
+    raw = np.asarray(a)
+    if np.iscomplexobj(raw):
+        raise ValueError(f"{name} must be real numbers, got complex values (largest "
+                         f"imaginary part {float(np.abs(raw.imag).max()):.3g})")
     try:
         return np.asarray(a, dtype=float)
     except (TypeError, ValueError):
@@ -489,6 +494,12 @@ class Structure:
             raise ValueError(f"M must be a square matrix, got shape {M.shape}")
         M = _square("M", M, n)
         K = _square("K", self.K, n)
+        for name, a in (("M", M), ("K", K)):
+            asym = float(np.abs(a - a.T).max())
+            if asym > 1e-9 * max(float(np.abs(a).max()), 1e-300):
+                raise ValueError(f"{name} must be symmetric: largest |{name} - {name}^T| is "
+                                 f"{asym:.3g}, {asym / np.abs(a).max():.2g} of its largest "
+                                 f"entry")
         B = _square("B", self.B if self.B is not None else np.zeros((n, n)), n)
         Msc = self.Msc
         Mcc = self.Mcc

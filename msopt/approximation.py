@@ -349,7 +349,16 @@ class FitResult(OptimizeResult):
         Returns
         -------
         ndarray, shape (n, n_rows, n_cols), complex
+
+        Raises
+        ------
+        ValueError
+            A reduced frequency that is not a finite real number.
         """
+        kk = np.atleast_1d(np.asarray(k))
+        if np.iscomplexobj(kk) or not np.issubdtype(kk.dtype, np.number) \
+                or not np.isfinite(kk).all():
+            raise ValueError(f"k must be finite real numbers, got {kk!r}")
         return evaluate_approximation(self.A0, self.A1, self.A2, self.D, self.E, self.R, k)
 
     def weighted_magnitudes(self) -> np.ndarray:

@@ -186,11 +186,16 @@ def _build_parser(sub) -> None:
 
 
 def _linspace(text: str) -> np.ndarray:
+    from .flight import MAX_SPEEDS
+
     try:
         a, b, n = text.split(":")
-        return np.linspace(float(a), float(b), int(n))
+        a, b, n = float(a), float(b), int(n)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected V1:V2:N, got {text!r}") from None
+    if not 2 <= n <= MAX_SPEEDS:
+        raise argparse.ArgumentTypeError(f"N must be 2 to {MAX_SPEEDS} speeds, got {n}")
+    return np.linspace(a, b, n)
 
 
 def _load(args):

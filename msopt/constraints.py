@@ -175,6 +175,9 @@ class Constraints:
         for name in ("kf", "kg"):
             v = getattr(self, name)
             if v is not None:
+                if isinstance(v, bool | str) or not np.isscalar(v) or np.iscomplexobj(v):
+                    raise ValueError(f"{name} must be a positive tabulated k (a number), got "
+                                     f"{v!r}")
                 v = float(v)
                 if not np.isfinite(v) or v <= 0:
                     raise ValueError(f"{name} must be a positive tabulated k, got {v!r}")

@@ -8,7 +8,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FlightCondition", "SpeedSweep"]
+__all__ = ["FlightCondition", "SpeedSweep", "MAX_SPEEDS"]
+
+MAX_SPEEDS = 100_000
+"""The most speeds a sweep may have: each is an eigenvalue problem of both flutter
+methods (and the p-k method refines between them), so a larger sweep is a typing error
+(``V1:V2:N`` with a huge N) that would run for hours, not a finer answer."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,7 @@ class SpeedSweep:
     rho : float
         Air density (units of the data), positive.
     velocities : array_like
-        At least 2 increasing positive airspeeds.
+        At least 2 increasing positive airspeeds, at most :data:`MAX_SPEEDS`.
     """
 
     rho: float
@@ -91,6 +96,9 @@ class SpeedSweep:
                 or (np.diff(v) <= 0).any()):
             raise ValueError(f"velocities must be at least 2 increasing positive speeds, got "
                              f"{np.array2string(v, threshold=8)}")
+        if v.size > MAX_SPEEDS:
+            raise ValueError(f"velocities: at most {MAX_SPEEDS} speeds in a sweep, got "
+                             f"{v.size}")
         v.setflags(write=False)
         object.__setattr__(self, "velocities", v)
 

@@ -340,6 +340,16 @@ def read_op4(
             f"{src}: {qname} has {total} columns, not a multiple of the {n_k} k values given"
         )
     n_cols = total // n_k
+    n_s = n_cols - (n_c or 0) - (n_g or 0)  # the blocks: n_s + n_h rows, n_h <= n_c
+    if not 0 < n_s <= n_rows <= n_s + (n_c or 0):
+        fits = [m for m in range(1, total + 1) if total % m == 0
+                and 0 < total // m - (n_c or 0) - (n_g or 0) <= n_rows
+                <= total // m - (n_g or 0)]
+        hint = f" ({fits[0]} k values would give square blocks)" if fits else ""
+        raise ValueError(
+            f"{src}: {qname} is {n_rows} x {total}: with the {n_k} k values given, blocks of "
+            f"{n_rows} x {n_cols}, which do not hold {n_rows} rows of modes and hinge moments "
+            f"with n_c = {n_c or 0}, n_g = {n_g or 0}; check the number of k values{hint}")
     Q = np.stack([q[:, i * n_cols : (i + 1) * n_cols] for i in range(n_k)])
     aero = AeroData(
         k=k, Q=Q, b=b, mach=mach, n_c=n_c, n_g=n_g, units=units,

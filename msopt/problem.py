@@ -100,6 +100,10 @@ class Problem:
                     f"n_c = {self.aero.n_c}"
                 )
         if self.rho is not None:
+            if isinstance(self.rho, bool | str) or not np.isscalar(self.rho) \
+                    or np.iscomplexobj(self.rho):
+                raise ValueError(f"Problem.rho (air density) must be a number, got "
+                                 f"{self.rho!r}")
             rho = float(self.rho)
             if not np.isfinite(rho) or rho <= 0:
                 raise ValueError(f"rho must be positive, got {self.rho!r}")

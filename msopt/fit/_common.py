@@ -170,7 +170,11 @@ def pick_roots(data: AeroData, roots, lags) -> np.ndarray:
     if (roots is None) == (lags is None):
         raise ValueError("give exactly one of roots (the root values) or lags (their number)")
     if roots is None:
-        roots = default_roots(data, lags)
+        if isinstance(lags, bool | str) or not np.isscalar(lags) or int(lags) != lags \
+                or lags < 1:
+            raise ValueError(f"lags must be an integer >= 1 (the number of roots), got "
+                             f"{lags!r}")
+        roots = default_roots(data, int(lags))
     return check_roots(roots)
 
 
