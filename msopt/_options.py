@@ -333,6 +333,18 @@ def _float_list(text: str) -> tuple[float, ...]:
                                          f"{text!r}") from None
 
 
+class _OnceBoolean(argparse.BooleanOptionalAction):
+    """``--name`` / ``--no-name``, refused when both (or either twice) are given."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        seen = vars(namespace).setdefault("_given_flags", set())
+        if self.dest in seen:
+            parser.error(f"{' / '.join(self.option_strings)}: given twice (with "
+                         f"{option_string}); give one")
+        seen.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
+
+
 def int_range(text: str) -> tuple[int, ...]:
     """A flag's integers.
 
@@ -408,7 +420,7 @@ def add_arguments(cls, parser, *, prefix: str, names=None, skip=()) -> None:
         elif choices(t):
             kw["choices"] = choices(t)
         elif t is bool:
-            kw["action"] = argparse.BooleanOptionalAction
+            kw["action"] = _OnceBoolean
         elif typing.get_origin(t) is tuple:
             kw["type"] = _float_list
         else:

@@ -706,8 +706,28 @@ def _cmd_gust(args) -> int:
     return 0
 
 
+def _negative_lists(argv: list[str]) -> list[str]:
+    """``--root-bounds -4,-0.001`` as ``--root-bounds=-4,-0.001``: argparse takes a value
+    that starts with ``-`` and is not one plain number for an option."""
+    import re
+
+    out, i = [], 0
+    number_list = re.compile(r"^-[\d.][\deE.+-]*(,[-+]?[\d.][\deE.+-]*)+$")
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("--") and "=" not in a and i + 1 < len(argv) \
+                and number_list.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``msopt`` console script."""
+    argv = _negative_lists(list(sys.argv[1:] if argv is None else argv))
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
                         format="%(name)s: %(message)s")

@@ -308,6 +308,10 @@ class ConstraintsSection:
         object.__setattr__(self, "columns", tuple(_row(ColumnRow, r) for r in self.columns))
         object.__setattr__(self, "terms", tuple(_row(TermRow, r) for r in self.terms))
         _check_match_row(self)
+        if self.k0 is False and self.k0_tol is not None:
+            raise OptionError("constraints", "k0_tol", "constraints k0_tol (which first k "
+                              "counts as k = 0) applies to the k = 0 match, and constraints "
+                              "k0 is false")
 
     def constraints(self, default=None):
         """``default`` (or ``Constraints()``) with this section's fields set.

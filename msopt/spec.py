@@ -97,7 +97,7 @@ class FitSpec(NLPOptions):
     n_roots: int | None = option(None, "number of roots m (default 6)", aliases=("lags",),
                                  metavar="M", least=1)
     roots: tuple[float, ...] | None = option(
-        None, "comma-separated negative roots (write --roots=-0.1,-0.5, with =)",
+        None, "comma-separated negative roots, e.g. -0.1,-0.5",
         metavar="R1,R2,...")
     free_roots: bool | None = option(None, "optimize the roots (default: yes)", methods=_NLP)
     starts: int = option(1, "free roots: number of starts", methods=_NLP, least=1)

@@ -80,3 +80,23 @@ def test_unstable_exported_model_is_said(tmp_path):
     assert r.stderr.count("unstable at its reference speed V = 300") == 1
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["model"]["stable"] \
         is False
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--free-roots", "--no-free-roots"), "--free-roots / --no-free-roots: given twice"),
+    (("--a2-zero", "--a2-zero"), "--a2-zero / --no-a2-zero: given twice"),
+    (("--kf", "1.0", "--no-kf"), "argument --no-kf: not allowed with argument --kf"),
+    (("--no-k0", "--k0-tol", "1e-3"), "--k0-tol (which first k counts as k = 0) applies to "
+                                      "the k = 0 match"),
+])
+def test_conflicting_flags_are_refused(args, message):
+    r = run("fit", "ha145b", "--lags", "2", *args)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+
+
+def test_negative_lists_need_no_equals_sign():
+    r = run("fit", "ha145b", "--lags", "2", "--root-bounds", "-4,-0.001", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["fit_spec"]["root_bounds"] == [-4.0, -0.001]
+    r = run("fit", "ha145b", "--roots", "-0.1,-0.5", "--method", "als", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["roots"] == [-0.1, -0.5]
