@@ -1,4 +1,4 @@
-"""Ctrl-C (SIGINT) inside Ipopt.
+"""Ctrl-C (SIGINT) and SIGTERM, inside Ipopt and out.
 
 CasADi catches the interrupt while Ipopt runs and ends the solve as if it had failed;
 the fit would then go on with its next start and report a result. Around a solve,
@@ -17,9 +17,34 @@ from contextlib import contextmanager
 
 import numpy as np
 
-__all__ = ["ipopt_interruptible", "stop_callback", "requested"]
+__all__ = ["ipopt_interruptible", "stop_callback", "requested", "Terminated",
+           "install_handlers", "worker_handlers"]
 
-_state = {"requested": False}
+_state = {"requested": False, "signum": None}
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: the process is asked to end (the command line exits with 143)."""
+
+
+def _terminate(signum, frame):
+    raise Terminated("SIGTERM")
+
+
+def worker_handlers() -> None:
+    """In a worker process of a pool: SIGTERM ends it at once (the parent terminates its
+    workers when it is interrupted), whatever handler it inherited."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def install_handlers() -> None:
+    """SIGINT raises ``KeyboardInterrupt`` and SIGTERM :class:`Terminated`, also in a
+    process started with SIGINT ignored (in the background, under nohup or a batch
+    system). No-op outside the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _terminate)
 
 
 def requested() -> bool:
@@ -29,24 +54,34 @@ def requested() -> bool:
 
 @contextmanager
 def ipopt_interruptible():
-    """Record SIGINT instead of raising while Ipopt runs; raise KeyboardInterrupt after it
-    returns if one arrived. No-op outside the main thread (signals go there only)."""
+    """Record SIGINT and SIGTERM instead of raising while Ipopt runs; raise
+    KeyboardInterrupt (or :class:`Terminated`) after it returns if one arrived. No-op
+    outside the main thread (signals go there only)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     _state["requested"] = False
-    previous = signal.getsignal(signal.SIGINT)
+    # SIGTERM only where install_handlers made it an exception: a pool's worker keeps the
+    # default, so that its parent can end it at once
+    sigs = [signal.SIGINT] + ([signal.SIGTERM] if signal.getsignal(signal.SIGTERM)
+                              is _terminate else [])
+    previous = {sig: signal.getsignal(sig) for sig in sigs}
 
     def handler(signum, frame):
         _state["requested"] = True
+        _state["signum"] = signum
 
-    signal.signal(signal.SIGINT, handler)
+    for sig in previous:
+        signal.signal(sig, handler)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, h in previous.items():
+            signal.signal(sig, h)
     if _state["requested"]:
         _state["requested"] = False
+        if _state["signum"] == signal.SIGTERM:
+            raise Terminated("SIGTERM during the NLP solve")
         raise KeyboardInterrupt("interrupted during the NLP solve")
 
 

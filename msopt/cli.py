@@ -727,8 +727,11 @@ def _negative_lists(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``msopt`` console script."""
+    from ._interrupt import Terminated, install_handlers
+
     argv = _negative_lists(list(sys.argv[1:] if argv is None else argv))
     args = _parser().parse_args(argv)
+    install_handlers()
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
                         format="%(name)s: %(message)s")
     commands = {"problems": _cmd_problems, "fit": _cmd_fit, "compare": _cmd_compare,
@@ -742,6 +745,9 @@ def main(argv: list[str] | None = None) -> int:
         if sys.stderr.isatty():
             sys.stderr.write("\n")
         detail = f" ({exc})" if str(exc) else ""
+        if isinstance(exc, Terminated):
+            print(f"msopt: terminated{detail}", file=sys.stderr)
+            return 143
         print(f"msopt: interrupted{detail}", file=sys.stderr)
         return 130
     except (ValueError, TypeError, OSError, BuildError) as exc:

@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from ._interrupt import worker_handlers
 from ._records import Record
 from .aero import AeroData
 from .fit import default_roots
@@ -126,7 +127,8 @@ def run_per_m(task, data, lags, args, *, executor=None, jobs=None, callback=None
     own = executor is None
     if own:
         n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(lags))
-        executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(max_workers=n)
+        executor = SerialExecutor() if n == 1 else ProcessPoolExecutor(
+            max_workers=n, initializer=worker_handlers)
     try:
         if isinstance(executor, SerialExecutor):  # one at a time, so progress shows each m
             futures = (executor.submit(task, data, m, *args) for m in lags)
