@@ -17,9 +17,28 @@ Python user can run them one by one, see README "Python API parity"):
    MATLAB ``.mat``), the figures (PNG), ``summary.json`` (derived from the typed
    :class:`BuildResult`) and ``report.html``.
 
-A failed step raises :class:`BuildError` naming the step; what the steps before it made
-(the fit, the model) is written first, and the message of an interrupted build lists
-those files.
+The output directory ``DIR`` (``out``, else ``[output] dir``) holds one build's complete
+outputs, never a mix of two:
+
+- every file is written into a fresh hidden directory beside ``DIR``
+  (``.DIR.tmp-XXXXXXXX``, in the same parent, so the last move is a rename); when all
+  are written it replaces ``DIR`` as a whole: the previous ``DIR`` is moved aside, the
+  new one renamed in, the old one removed. Files of an earlier build that this one does
+  not make (``closed_loop.npz``, a figure) are gone with it; so is an older
+  ``DIR.incomplete``.
+- A failed or interrupted step raises :class:`BuildError` naming the step (or
+  ``KeyboardInterrupt``) and leaves ``DIR`` as it was (or absent). The files the steps
+  before it made (the fit, the model) are written in full and moved to
+  ``DIR.incomplete``, replacing an older one; the message names it. Without such files
+  (a failure before the fit) nothing is written.
+- While it runs, a build holds ``DIR.lock`` beside ``DIR`` (``fcntl.flock``; it ends with
+  the process however that ends, so a killed build leaves no stale lock). A second build
+  into ``DIR`` is refused at once: :class:`BuildError` step ``"output"`` naming ``DIR``
+  and the other process id (exit status 2 from ``msopt build``). ``DIR``'s parent is
+  created if missing.
+- ``DIR`` is replaced only when it holds nothing but the files of a build
+  (:data:`OUTPUT_FILES`) and is not the current directory (or one containing it): else
+  the build is refused before the work, step ``"output"``, and nothing is lost.
 """
 
 from __future__ import annotations
@@ -35,6 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._outdir import OutputDir
 from ._version import __version__
 from .ase import ase_model, closed_loop, direct_response
 from .constraints import Constraints
@@ -43,9 +63,9 @@ from .flutter import compare_flutter, pk_flutter, statespace_flutter
 from .problemfile import BuildSpec, load_spec
 from .spec import run_fit
 
-__all__ = ["BuildError", "BuildInputs", "BuildResult", "build", "default_problem_file",
-           "spec_constraints", "load_step", "fit_step", "pk_step", "model_step", "checks_step",
-           "gust_step", "outputs_step"]
+__all__ = ["BuildError", "BuildInputs", "BuildResult", "OUTPUT_FILES", "build",
+           "default_problem_file", "spec_constraints", "load_step", "fit_step", "pk_step",
+           "model_step", "checks_step", "gust_step", "outputs_step"]
 
 log = logging.getLogger(__name__)
 
@@ -60,12 +80,14 @@ class BuildError(RuntimeError):
         ``"check inputs"``, ``"weights"``, ``"fit"``, ``"state-space model"``, ...,
         ``"output"`` for an output directory that cannot be written); kept as ``step``.
     message : str
-        Why it failed; the exception's text is ``"<step>: <message>"``.
+        Why it failed; the exception's text is ``"<step>: <message>"``; kept as
+        ``message``.
     """
 
     def __init__(self, step: str, message: str):
         super().__init__(f"{step}: {message}")
         self.step = step
+        self.message = message
 
 
 @dataclass(frozen=True)
@@ -156,9 +178,9 @@ class BuildResult:
     outputs : dict of str to Path
         Name -> path of every file written (the outputs step: ``fit``, ``model_npz``,
         ``model_mat``, ``closed_loop``, ``figure_<name>``, ``summary``, ``report``, those
-        that were made); default empty.
+        that were made), in ``out_dir`` once the build is complete; default empty.
     out_dir : Path
-        The output directory; default ``msopt-out``.
+        The output directory, as given to :func:`build`; default ``msopt-out``.
     """
 
     spec: BuildSpec
@@ -386,28 +408,36 @@ def build(spec: BuildSpec | str | Path | None = None, *, out: str | Path | None 
     spec : BuildSpec, path or None
         A parsed problem file, its path, or None for :func:`default_problem_file`.
     out : path, optional
-        Output directory (default ``[output] dir`` of the file, else ``msopt-out``).
+        Output directory (default ``[output] dir`` of the file, else ``msopt-out``);
+        replaced as a whole when the build succeeds, untouched otherwise.
     progress : callable, optional
         Called with each step's name (and ``"start i/n"`` lines during multi-start).
 
     Returns
     -------
     BuildResult
+        Its ``out_dir`` and ``outputs`` are the final paths (``out``).
 
     Raises
     ------
     ProblemFileError
         The problem file is unusable.
     BuildError
-        A step failed (``.step`` names it); outputs written before it are kept.
+        A step failed (``.step`` names it; ``"output"`` when another build holds
+        ``out`` or it cannot be replaced); the files made before it are in
+        ``out.incomplete``, which the message names.
+    KeyboardInterrupt
+        Interrupted; the message says where the files made so far are.
     """
-    outputs = {}
-    try:
-        return _build(spec, out, progress, outputs)
-    except KeyboardInterrupt as exc:
-        done = ", ".join(sorted(str(p.name) for p in outputs.values())) or "none"
-        raise KeyboardInterrupt(f"{exc}; files written so far: {done}; the build is "
-                                f"incomplete (no summary.json or report.html)") from None
+    progress = progress or (lambda msg: None)
+    if spec is None:
+        spec = default_problem_file()
+    if not isinstance(spec, BuildSpec):
+        spec = load_spec(spec)
+    outdir = Path(out if out is not None else spec.output.dir)
+    _check_writable(outdir)  # before the work, creating nothing
+    with _locked(outdir) as od:  # refused at once when another build holds it
+        return _build(spec, od, outdir, progress)
 
 
 def _timed(times, key, fn):
@@ -417,19 +447,13 @@ def _timed(times, key, fn):
     return out
 
 
-def _build(spec, out, progress, outputs) -> BuildResult:
-    progress = progress or (lambda msg: None)
-    if spec is None:
-        spec = default_problem_file()
-    if not isinstance(spec, BuildSpec):
-        spec = load_spec(spec)
-    outdir = Path(out if out is not None else spec.output.dir)
+def _build(spec: BuildSpec, od: OutputDir, outdir: Path, progress) -> BuildResult:
     t_all = time.perf_counter()
     times = {}
-    _check_writable(outdir)  # before the work; created at the first file
-    inputs = _timed(times, "load", lambda: load_step(spec, progress))
-    done = {}  # what the steps made: on a failure the outputs step writes that much
+    done = {}  # what the steps made: on a failure their files go to DIR.incomplete
+    outputs = {}
     try:
+        inputs = _timed(times, "load", lambda: load_step(spec, progress))
         done["pk"] = _timed(times, "pk", lambda: pk_step(spec, inputs, progress))
         done["fit"] = _timed(times, "fit", lambda: fit_step(spec, inputs, progress,
                                                             done["pk"]))
@@ -439,15 +463,102 @@ def _build(spec, out, progress, outputs) -> BuildResult:
                                                              done["pk"], progress))
         checks["gust"] = _timed(times, "gust", lambda: gust_step(spec, inputs, done["fit"],
                                                                  progress))
-    except BaseException:
+    except BaseException as exc:
         if "fit" in done:
-            _write_models(outdir, done.get("fit"), done.get("model"),
-                          done.get("closed_loop"), outputs)
-        raise
+            try:
+                _write_models(od.stage(), done.get("fit"), done.get("model"),
+                              done.get("closed_loop"), outputs)
+            except Exception as write_exc:  # keep the step's error, and what was written
+                log.warning("writing the files made so far: %s", write_exc)
+        new = _failed(od, outputs, exc)
+        raise new from new.__cause__
     result = BuildResult(spec=spec, inputs=inputs, fit=done["fit"], model=done["model"],
                          closed_loop=done["closed_loop"], pk=done["pk"], out_dir=outdir,
                          times_s=times, **checks)
-    return outputs_step(result, progress, outputs, t_all)
+    return _write_outputs(od, result, progress, outputs, t_all)
+
+
+# the output directory ------------------------------------------------------------------
+#: The files a build writes, relative to its directory: the only ones a directory to be
+#: replaced may hold.
+OUTPUT_FILES = ("fit.npz", "model.npz", "model.mat", "closed_loop.npz", "summary.json",
+                "report.html", "figures/*.png")
+
+
+class _locked:
+    """``OutputDir(outdir)`` locked for a build, its errors as ``BuildError("output")``."""
+
+    def __init__(self, outdir: Path):
+        self.od = OutputDir(outdir, owned=OUTPUT_FILES)
+
+    def __enter__(self) -> OutputDir:
+        try:
+            self.od.lock()
+        except OSError as exc:
+            raise BuildError("output", _oserror(exc)) from None
+        return self.od
+
+    def __exit__(self, *exc) -> None:
+        self.od.unlock()
+
+
+def _oserror(exc: OSError) -> str:
+    """An OSError as a message: its text, with the file it names."""
+    if exc.filename is not None and exc.strerror:
+        return f"cannot write {str(exc.filename)!r}: {exc.strerror}"
+    return str(exc)
+
+
+def _failed(od: OutputDir, outputs: dict, exc: BaseException) -> BaseException:
+    """The exception to raise for a failed or interrupted build: the files written in
+    full (``outputs``, in ``od.staging``) moved to ``DIR.incomplete`` and the message
+    saying so and that ``DIR`` is as it was."""
+    if od.committed:  # interrupted just after the move: the build is complete
+        return exc if not isinstance(exc, KeyboardInterrupt) else KeyboardInterrupt(
+            f"after the build was complete: {str(od.shown)!r} holds it")
+    names = ", ".join(Path(p).relative_to(od.staging).as_posix() for p in outputs.values())
+    try:
+        where = od.keep_partial(outputs.values())
+    except OSError as move_exc:
+        log.warning("moving the files made so far: %s", move_exc)
+        where = None if od.staging is None else od.shown.with_name(od.staging.name)
+        od.staging = None  # kept where they are
+    before = (f"{str(od.shown)!r} (the previous build) is untouched" if od.target.exists()
+              else f"no {str(od.shown)!r} was made")
+    note = (f"the files made so far ({names}) are in {str(where)!r}" if where is not None
+            else "no file was made")
+    if isinstance(exc, KeyboardInterrupt):
+        return KeyboardInterrupt(f"{exc}; " * bool(str(exc))
+                                 + f"the build is incomplete: {note}; {before}")
+    if isinstance(exc, OSError):
+        new = BuildError("output", _oserror(exc) + f"; {note}; {before}" * (where is not None))
+        new.__cause__ = exc
+    elif where is None:  # nothing made: the error as it is
+        return exc
+    elif isinstance(exc, BuildError):
+        new = BuildError(exc.step, f"{exc.message}; {note}; {before}")
+        new.__cause__ = exc.__cause__ or exc
+    else:
+        exc.add_note(f"{note}; {before}")
+        return exc
+    return new
+
+
+def _write_outputs(od: OutputDir, result: BuildResult, progress, outputs: dict,
+                   t_start: float | None) -> BuildResult:
+    """The outputs step in the fresh directory of ``od``, which then replaces the
+    output directory; on a failure the files go to ``DIR.incomplete``."""
+    staging = od.stage()
+    try:
+        res = _write_files(replace(result, out_dir=staging), progress, outputs, t_start)
+        od.commit()
+    except BaseException as exc:
+        new = _failed(od, outputs, exc)
+        raise new from new.__cause__
+    final = {k: result.out_dir / Path(v).relative_to(staging) for k, v in outputs.items()}
+    outputs.clear()
+    outputs.update(final)
+    return replace(res, out_dir=result.out_dir, outputs=dict(final))
 
 
 # the steps ---------------------------------------------------------------------------
@@ -709,22 +820,41 @@ def outputs_step(result: BuildResult, progress, outputs: dict | None = None,
     """Write every file of a build (the only step that writes): the fit, the model
     exports, the figures, ``summary.json`` (``result.summary``) and ``report.html``.
 
+    The files are written into a fresh directory beside ``result.out_dir``, which then
+    replaces ``result.out_dir`` as a whole, under its lock (see the module docstring).
+
     Parameters
     ----------
     result : BuildResult
         The result of the other steps; files go to ``result.out_dir``.
     progress : callable
     outputs : dict, optional
-        Filled with name -> path as files are written.
+        Filled with name -> path as files are written (at the end: the final paths).
     t_start : float, optional
         ``time.perf_counter()`` at the start of the build, for ``times_s["total"]``.
 
     Returns
     -------
     BuildResult
-        ``result`` with ``outputs`` and the ``report`` and ``total`` times.
+        ``result`` with ``outputs`` (paths in ``result.out_dir``) and the ``report`` and
+        ``total`` times.
+
+    Raises
+    ------
+    BuildError
+        ``"output"``: another build holds ``result.out_dir``, or it cannot be replaced;
+        ``"figures"``, ``"report"``: that failed, and the files written before it are in
+        ``DIR.incomplete``.
     """
     outputs = {} if outputs is None else outputs
+    _check_writable(Path(result.out_dir))
+    with _locked(Path(result.out_dir)) as od:
+        return _write_outputs(od, result, progress, outputs, t_start)
+
+
+def _write_files(result: BuildResult, progress, outputs: dict,
+                 t_start: float | None) -> BuildResult:
+    """The files of the outputs step, written into ``result.out_dir``."""
     outdir, spec = result.out_dir, result.spec
     times = dict(result.times_s)
     t = time.perf_counter()

@@ -120,6 +120,10 @@ def test_ctrl_c_stops_within_a_second(tmp_path, args, delay, words):
     assert rc == 130 and dt < 2.0, (rc, dt, err)
     assert words in err and "Traceback" not in err
     assert not (tmp_path / "fit.npz").exists()
+    if args[0] == "build":  # no directory, no lock or leftover; what was made, named
+        left = sorted(p.name for p in tmp_path.iterdir())
+        assert left == (["b.incomplete"] if "are in 'b.incomplete'" in err else []), err
+        assert "no 'b' was made" in err
     time.sleep(0.5)
     alive = [k for k in kids if (Path("/proc") / str(k)).exists()
              and "Z" not in (Path("/proc") / str(k) / "stat").read_text().split()[2]]

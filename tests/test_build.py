@@ -193,23 +193,52 @@ def test_cli_bad_input(tmp_path, text, message):
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+# fast builds (about a second each): two lag states, no figures or report
+FAST = '[fit]\nlags = 2\n[output]\nfigures = false\nreport = false\n'
+SECTION = '[data]\nsource = "typical_section"\n' + FAST
+
+
+def files_of(d):
+    """Every file below ``d``, relative, with its content."""
+    return {p.relative_to(d).as_posix(): p.read_bytes() for p in sorted(d.rglob("*"))
+            if p.is_file()}
+
+
+def siblings(out):
+    """What lies beside ``out`` besides the problem files: no lock, fresh or old
+    directory may stay behind a build."""
+    return sorted(p.name for p in out.parent.iterdir() if p.suffix != ".toml")
+
+
 def test_failed_step_keeps_what_was_written(tmp_path):
-    """A step that fails after the fit keeps the fit and the model: the state-space
-    flutter step (the sweep starts above the flutter speed, 173 ft/s, which only the
-    analysis can tell). The p-k baseline runs before the fit, so there a failure costs no
-    fit and writes nothing; inputs that can be checked are checked before both
-    (test_bad_inputs.py)."""
-    text = ('[data]\nsource = "typical_section"\n[fit]\nlags = 2\n[flight]\n'
-            'velocities = [180.0, 200.0, 220.0]\n')
+    """A step that fails after the fit keeps the fit and the model, in DIR.incomplete,
+    and leaves the previous complete DIR as it was: the state-space flutter step (the
+    sweep starts above the flutter speed, 173 ft/s, which only the analysis can tell).
+    The p-k baseline runs before the fit, so there a failure costs no fit and writes
+    nothing; inputs that can be checked are checked before both (test_bad_inputs.py)."""
+    out = tmp_path / "out"
+    assert run("build", write(tmp_path, SECTION, "ok.toml"), "--out", str(out),
+               "--quiet").returncode == 0
+    before = files_of(out)
+    assert "summary.json" in before
+    text = SECTION + '[flight]\nvelocities = [180.0, 200.0, 220.0]\n'
     r = run("build", write(tmp_path, text + '[flutter]\nmethods = ["statespace"]\n'), "--out",
-            str(tmp_path / "out"), "--quiet")
+            str(out), "--quiet")
     assert r.returncode == 2 and "flutter (state space): the first point" in r.stderr
-    assert (tmp_path / "out" / "fit.npz").is_file()
-    assert (tmp_path / "out" / "model.npz").is_file()
-    assert not (tmp_path / "out" / "summary.json").exists()
+    assert (f"the files made so far (fit.npz, model.npz, model.mat) are in "
+            f"'{out}.incomplete'; '{out}' (the previous build) is untouched") in r.stderr
+    assert files_of(out) == before
+    assert sorted(files_of(tmp_path / "out.incomplete")) == ["fit.npz", "model.mat",
+                                                             "model.npz"]
+    assert siblings(out) == ["out", "out.incomplete"]
+    # the next complete build removes the older DIR.incomplete
+    assert run("build", write(tmp_path, SECTION, "ok.toml"), "--out", str(out),
+               "--quiet").returncode == 0
+    assert siblings(out) == ["out"]
     r = run("build", write(tmp_path, text), "--out", str(tmp_path / "pk"), "--quiet")
     assert r.returncode == 2 and "flutter (p-k on the table): the first speed" in r.stderr
-    assert not (tmp_path / "pk").exists()
+    assert "incomplete" not in r.stderr
+    assert siblings(out) == ["out"]  # no pk, no pk.incomplete
 
 
 def test_cli_inconsistent_sizes(tmp_path):
