@@ -128,3 +128,34 @@ def test_ctrl_c_stops_within_a_second(tmp_path, args, delay, words):
     alive = [k for k in kids if (Path("/proc") / str(k)).exists()
              and "Z" not in (Path("/proc") / str(k) / "stat").read_text().split()[2]]
     assert alive == []  # the worker processes of compare are gone too
+
+
+def test_ctrl_c_after_the_fit_keeps_the_previous_build(tmp_path):
+    """Interrupted in its compare sweep (after the fit), a rebuild leaves the previous
+    complete directory as it was; the fit and the model are in DIR.incomplete, which the
+    message names."""
+    fast = ('[data]\nsource = "typical_section"\n[fit]\nlags = 2\n[output]\n'
+            'figures = false\nreport = false\n')
+    (tmp_path / "a.toml").write_text(fast)
+    (tmp_path / "c.toml").write_text(fast + "[compare]\nlags = [2, 3, 4, 5, 6, 7, 8]\n")
+    assert run("build", "a.toml", "--out", "out", "--quiet", cwd=tmp_path).returncode == 0
+    out = tmp_path / "out"
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    p = subprocess.Popen([sys.executable, "-m", "msopt", "build", "c.toml", "--out", "out"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         cwd=tmp_path)
+    for line in p.stderr:
+        if "compare" in line:
+            break
+    time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert ("in the build step 'compare'; the build is incomplete: the files made so far "
+            "(fit.npz, model.npz, model.mat) are in 'out.incomplete'; 'out' (the previous "
+            "build) is untouched") in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(x.name for x in (tmp_path / "out.incomplete").iterdir()) == [
+        "fit.npz", "model.mat", "model.npz"]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a.toml", "c.toml", "out",
+                                                          "out.incomplete"]

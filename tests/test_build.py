@@ -5,6 +5,7 @@ import html.parser
 import io
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -154,7 +155,6 @@ def test_report_in_headless_chromium(built, tmp_path):
          "--dump-dom", page.resolve().as_uri()],
         capture_output=True, text=True, timeout=120)
     assert dump.returncode == 0, dump.stderr[-2000:]
-    import re
 
     total = re.search(r'data-img-total="(\d+)"', dump.stdout)
     broken = re.search(r'data-img-broken="(\d+)"', dump.stdout)
@@ -196,6 +196,10 @@ def test_cli_bad_input(tmp_path, text, message):
 # fast builds (about a second each): two lag states, no figures or report
 FAST = '[fit]\nlags = 2\n[output]\nfigures = false\nreport = false\n'
 SECTION = '[data]\nsource = "typical_section"\n' + FAST
+FLAP = ('[data]\nsource = "typical_section_flap"\n' + FAST
+        + '[[sensors]]\nname = "pitch_rate"\npsi = [0.0, 1.0]\nkind = "velocity"\n'
+        '[[actuators]]\nsurface = "beta"\nreal_pole = 100.0\nomega = 150.0\nzeta = 0.6\n'
+        '[control]\ngains = [[-0.01]]\n')
 
 
 def files_of(d):
@@ -239,6 +243,161 @@ def test_failed_step_keeps_what_was_written(tmp_path):
     assert r.returncode == 2 and "flutter (p-k on the table): the first speed" in r.stderr
     assert "incomplete" not in r.stderr
     assert siblings(out) == ["out"]  # no pk, no pk.incomplete
+
+
+def test_rebuild_of_another_problem_leaves_nothing_of_the_first(tmp_path):
+    """A build replaces its directory as a whole: the closed loop and the figures of an
+    earlier build that this one does not make are gone; the result names the final
+    paths."""
+    out = tmp_path / "out"
+    first = build(parse_spec(FLAP.replace("figures = false", "figures = true")), out=out)
+    assert (out / "closed_loop.npz").is_file() and (out / "figures/vg_vf.png").is_file()
+    assert first.out_dir == out and all(p.is_file() and p.parent in (out, out / "figures")
+                                        for p in first.outputs.values())
+    res = build(parse_spec(SECTION), out=out)
+    assert sorted(files_of(out)) == ["fit.npz", "model.mat", "model.npz", "summary.json"]
+    assert json.loads((out / "summary.json").read_text())["source"] == "typical_section"
+    assert res.out_dir == out
+    assert res.outputs == {"fit": out / "fit.npz", "model_npz": out / "model.npz",
+                           "model_mat": out / "model.mat", "summary": out / "summary.json"}
+    assert siblings(out) == ["out"]
+
+
+def test_a_directory_with_other_files_is_not_replaced(tmp_path):
+    """Replacing a directory as a whole would lose files that are not a build's: such a
+    directory (or the current one) is refused before any work."""
+    from msopt.build import BuildError
+
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(BuildError, match=re.escape(f"output: '{out}' holds files a build "
+                                                   f"does not write (notes.txt)")) as info:
+        build(parse_spec(SECTION), out=out)
+    assert info.value.step == "output"
+    assert files_of(out) == {"notes.txt": b"mine"} and siblings(out) == ["notes"]
+    r = run("build", write(tmp_path, SECTION), "--out", ".", "--quiet", cwd=out)
+    assert r.returncode == 2 and "is the current directory or contains it" in r.stderr
+    assert files_of(out) == {"notes.txt": b"mine"}
+
+
+def hold_lock(out):
+    """Take ``out``'s lock as a build does (flock on DIR.lock, the process id inside)."""
+    import fcntl
+
+    fd = os.open(out.with_name(out.name + ".lock"), os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return fd
+
+
+def test_a_build_into_a_locked_directory_is_refused(tmp_path):
+    """While another process holds DIR.lock, a build is refused at once (status 2 from the
+    command line, BuildError step "output" from Python), naming the directory and the
+    process, and changes nothing; the file a lock leaves behind locks nothing."""
+    import time
+
+    from msopt.build import BuildError
+
+    out = tmp_path / "out"
+    build(parse_spec(SECTION), out=out)
+    before = files_of(out)
+    fd = hold_lock(out)
+    busy = f"output: '{out}' is being written by another build (process {os.getpid()}"
+    try:
+        t = time.perf_counter()
+        r = run("build", write(tmp_path, FLAP), "--out", str(out), "--quiet")
+        assert r.returncode == 2 and busy in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr and time.perf_counter() - t < 30
+        with pytest.raises(BuildError) as info:
+            build(parse_spec(FLAP), out=out)
+        assert info.value.step == "output" and busy in str(info.value)
+        assert files_of(out) == before and siblings(out) == ["out", "out.lock"]
+    finally:
+        os.close(fd)  # as a build killed with its lock held: the file stays
+    res = build(parse_spec(FLAP), out=out)
+    assert res.closed_loop is not None and (out / "closed_loop.npz").is_file()
+    assert siblings(out) == ["out"]
+
+
+def test_a_killed_build_leaves_no_lock(tmp_path):
+    """A build running in another process is seen by its lock (its process id in the
+    refusal); killed, it leaves a lock file and a fresh directory, neither of which stops
+    the next build, which removes both."""
+    import signal
+    import time
+
+    from msopt.build import BuildError
+
+    out = tmp_path / "out"
+    lock = tmp_path / "out.lock"
+    slow = FLAP.replace("lags = 2", "lags = 4").replace("figures = false", "figures = true")
+    p = subprocess.Popen([sys.executable, "-m", "msopt", "build", write(tmp_path, slow),
+                          "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        t = time.perf_counter()
+        while not (lock.exists() and lock.read_text().strip() == str(p.pid)):
+            assert p.poll() is None and time.perf_counter() - t < 60, p.stderr.read()
+            time.sleep(0.01)
+        with pytest.raises(BuildError, match=rf"is being written by another build "
+                                             rf"\(process {p.pid}"):
+            build(parse_spec(SECTION), out=out)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.communicate(timeout=60)
+    (tmp_path / ".out.tmp-0badc0de").mkdir()  # as a build killed while writing leaves
+    assert lock.exists()
+    build(parse_spec(SECTION), out=out)
+    assert siblings(out) == ["out"] and not (tmp_path / ".out.tmp-0badc0de").exists()
+    assert json.loads((out / "summary.json").read_text())["source"] == "typical_section"
+
+
+def check_one_build(out):
+    """Every file of ``out`` comes from the build its summary.json describes: the file
+    list, the fit's table size, the model's inputs and eigenvalues, the closed loop."""
+    s = json.loads((out / "summary.json").read_text())
+    assert sorted(files_of(out)) == sorted([*s["outputs"].values(), "summary.json"])
+    fit = np.load(out / "fit.npz")
+    assert fit["data_Q"].shape[1:] == (s["table"]["n_rows"], s["table"]["n_cols"])
+    z = np.load(out / "model.npz")
+    assert list(z["input_labels"]) == s["model"]["input_labels"]
+    ev = np.linalg.eigvals(z["A"])
+    ref = np.array([complex(a, b) for a, b in s["model"]["eigenvalues"]])
+    np.testing.assert_allclose(np.sort_complex(ev), np.sort_complex(ref), rtol=1e-9,
+                               atol=1e-9 * np.abs(ref).max())
+    assert (out / "closed_loop.npz").is_file() == (s["source"] == "typical_section_flap")
+    return s["source"]
+
+
+@pytest.mark.parametrize("delay", [0.0, 1.0, 1.8])
+def test_concurrent_builds_never_mix(tmp_path, delay):
+    """Two builds of different problems into one directory, the second started
+    ``delay`` s after the first, in both orders: each ends built or refused (status 2,
+    naming the other), and the directory is one build's outputs, with nothing beside."""
+    import time
+
+    out = tmp_path / "out"
+    texts = [write(tmp_path, SECTION, "a.toml"), write(tmp_path, FLAP, "b.toml")]
+    sources = dict(zip(texts, ["typical_section", "typical_section_flap"], strict=True))
+    for order in (texts, texts[::-1]):
+        procs = []
+        for i, text in enumerate(order):
+            if i:
+                time.sleep(delay)
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "msopt", "build", text, "--out", str(out), "--quiet"],
+                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+        errs = [p.communicate(timeout=300)[1] for p in procs]
+        codes = [p.returncode for p in procs]
+        assert 0 in codes and set(codes) <= {0, 2}, errs
+        for c, e in zip(codes, errs, strict=True):
+            assert c == 0 or "is being written by another build (process" in e, e
+        built_ = [sources[t] for t, c in zip(order, codes, strict=True) if c == 0]
+        source = check_one_build(out)
+        # one built: its outputs; both (one after the other): the last one's
+        assert source == built_[0] if len(built_) == 1 else source in built_
+        assert siblings(out) == ["out"]
 
 
 def test_cli_inconsistent_sizes(tmp_path):
