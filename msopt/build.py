@@ -393,8 +393,9 @@ def _step(name, fn, progress):
     t = time.perf_counter()
     try:
         out = fn()
-    except KeyboardInterrupt as exc:
-        raise KeyboardInterrupt(f"in the build step {name!r}") from exc
+    except KeyboardInterrupt as exc:  # (or Terminated, SIGTERM: the same class again)
+        raise type(exc)(f"{exc}; " * bool(str(exc)) + f"in the build step {name!r}") \
+            from exc
     except (ValueError, TypeError, OSError, np.linalg.LinAlgError) as exc:
         raise BuildError(name, str(exc)) from exc
     log.info("%s: %.2f s", name, time.perf_counter() - t)
@@ -516,7 +517,7 @@ def _failed(od: OutputDir, outputs: dict, exc: BaseException) -> BaseException:
     full (``outputs``, in ``od.staging``) moved to ``DIR.incomplete`` and the message
     saying so and that ``DIR`` is as it was."""
     if od.committed:  # interrupted just after the move: the build is complete
-        return exc if not isinstance(exc, KeyboardInterrupt) else KeyboardInterrupt(
+        return exc if not isinstance(exc, KeyboardInterrupt) else type(exc)(
             f"after the build was complete: {str(od.shown)!r} holds it")
     names = ", ".join(Path(p).relative_to(od.staging).as_posix() for p in outputs.values())
     try:
@@ -530,8 +531,8 @@ def _failed(od: OutputDir, outputs: dict, exc: BaseException) -> BaseException:
     note = (f"the files made so far ({names}) are in {str(where)!r}" if where is not None
             else "no file was made")
     if isinstance(exc, KeyboardInterrupt):
-        return KeyboardInterrupt(f"{exc}; " * bool(str(exc))
-                                 + f"the build is incomplete: {note}; {before}")
+        return type(exc)(f"{exc}; " * bool(str(exc))
+                         + f"the build is incomplete: {note}; {before}")
     if isinstance(exc, OSError):
         new = BuildError("output", _oserror(exc) + f"; {note}; {before}" * (where is not None))
         new.__cause__ = exc

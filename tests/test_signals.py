@@ -52,3 +52,11 @@ def test_sigterm_inside_the_nlp_solve(tmp_path):
     assert rc == 143 and dt < 2.0, (rc, dt, err)
     assert "msopt: terminated (SIGTERM" in err and "Traceback" not in err
     assert not (tmp_path / "fit.npz").exists()
+
+
+def test_sigterm_stops_a_build_and_keeps_the_previous_outputs(tmp_path):
+    rc, dt, err, _ = _run_and_signal(("build", "--out", "b"), 3.0, signal.SIGTERM, tmp_path,
+                                     True)
+    assert rc == 143 and dt < 2.0, (rc, dt, err)
+    assert "msopt: terminated" in err and "Traceback" not in err
+    assert not (tmp_path / "b" / "summary.json").exists()
