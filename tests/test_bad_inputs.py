@@ -137,7 +137,10 @@ def test_ctrl_c_after_the_fit_keeps_the_previous_build(tmp_path):
     fast = ('[data]\nsource = "typical_section"\n[fit]\nlags = 2\n[output]\n'
             'figures = false\nreport = false\n')
     (tmp_path / "a.toml").write_text(fast)
-    (tmp_path / "c.toml").write_text(fast + "[compare]\nlags = [2, 3, 4, 5, 6, 7, 8]\n")
+    # a compare sweep that lasts (HA145B to 12 roots, several seconds): the signal comes
+    # inside it on any machine
+    (tmp_path / "c.toml").write_text(fast.replace("typical_section", "ha145b")
+                                     + "[compare]\nlags = [2, 4, 6, 8, 10, 12]\n")
     assert run("build", "a.toml", "--out", "out", "--quiet", cwd=tmp_path).returncode == 0
     out = tmp_path / "out"
     before = {p.name: p.read_bytes() for p in out.iterdir()}
