@@ -62,6 +62,7 @@ from .flight import FlightCondition, SpeedSweep
 # (msopt.devices) are defined beside this module and importable from it
 __all__ = [
     "FlightCondition", "SpeedSweep", "Sensor", "SensorKind", "SENSOR_KINDS", "ASEModel",
+    "growing_roots",
     "Actuator", "ase_model", "closed_loop", "direct_response", "check_positive_definite",
 ]
 
@@ -176,6 +177,10 @@ class ASEModel:
         """Eigenvalues of A, sorted by imaginary then real part (deterministic order)."""
         ev = np.linalg.eigvals(self.A)
         return ev[np.lexsort((ev.real, ev.imag))]
+
+    def growing_roots(self) -> np.ndarray:
+        """The eigenvalues with a positive real part (:func:`growing_roots`)."""
+        return growing_roots(self.A)
 
     def frequency_response(self, omega) -> np.ndarray:
         """``C (i omega I - A)^-1 B + D`` at each omega, per column of ``B``.
@@ -293,6 +298,26 @@ class ASEModel:
             arr[key] = np.array(list(arr[key]), dtype=object)
         savemat(path, arr)
         return path
+
+
+def growing_roots(A) -> np.ndarray:
+    """The eigenvalues of a state matrix whose real part is positive beyond round-off
+    (``1e-9`` of the largest modulus: the rigid-body roots at zero stay neutral).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        A state matrix (e.g. ``ASEModel.A`` or a closed loop's).
+
+    Returns
+    -------
+    ndarray, complex
+        Sorted by decreasing real part; empty for a stable system.
+    """
+    ev = np.linalg.eigvals(np.asarray(A))
+    scale = float(np.abs(ev).max()) if ev.size else 0.0
+    bad = ev[ev.real > 1e-9 * max(scale, 1e-300)]
+    return bad[np.argsort(-bad.real)]
 
 
 def _check_fit(fit: FitResult, structure: Structure):

@@ -231,8 +231,7 @@ class BuildResult:
             "fit": fit.summary() | {"als_eps_total": fit.get("als_eps_total")},
             "model": {"reference_velocity": V_ref, "rho": rho,
                       "dynamic_pressure": 0.5 * rho * V_ref**2, "n_states": model.n_states,
-                      "stable": bool((ev.real <= 1e-9 * max(float(np.abs(ev).max()),
-                                                            1e-300)).all()),
+                      "stable": model.growing_roots().size == 0,
                       "n_lag_states": model.n_lag_states,
                       "state_labels": list(model.state_labels),
                       "input_labels": list(model.input_labels),
@@ -680,10 +679,9 @@ def model_step(spec: BuildSpec, inputs: BuildInputs, fit, progress):
         fit, p.structure, inputs.flight, sensors=list(inputs.sensors),
         modal_outputs=spec.model.modal_outputs, force_inputs=spec.model.force_inputs),
         progress)
-    ev = model.eigenvalues()
-    growing = ev[ev.real > 1e-9 * max(float(np.abs(ev).max()), 1e-300)]
+    growing = model.growing_roots()
     if growing.size:
-        e = growing[np.argmax(growing.real)]
+        e = growing[0]
         msg = (f"warning: the model is unstable at its reference speed V = "
                f"{inputs.flight.V:g} ({growing.size} growing root(s), the largest "
                f"{e.real:.4g}{e.imag:+.4g}j): above its flutter or divergence speed; set "

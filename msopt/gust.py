@@ -284,12 +284,12 @@ def _gust_inputs(model) -> tuple[int, int]:
 def _check_stable(system, V: float | None = None) -> None:
     """A ValueError when the system (an ASEModel or a closed loop) has a growing root: a
     gust response then grows without bound and its peaks mean nothing."""
-    ev = np.linalg.eigvals(np.asarray(system.A))
+    from .ase import growing_roots
+
+    bad = growing_roots(system.A)
     V = system.flight.V if V is None else V
-    scale = float(np.abs(ev).max()) if ev.size else 1.0
-    bad = ev[ev.real > 1e-9 * scale]
     if bad.size:
-        e = bad[np.argmax(bad.real)]
+        e = bad[0]
         raise ValueError(f"the model is unstable at V = {V:g} (eigenvalue {e.real:.4g}"
                          f"{e.imag:+.4g}j): a gust response needs a stable flight "
                          f"condition (below the flutter speed, and a stable loop)")
