@@ -111,7 +111,7 @@ class OutputDir:
             except BlockingIOError:
                 pid = _holder(fd)
                 os.close(fd)
-                raise Busy(f"{str(self.shown)!r} is being written by another build "
+                raise Busy(f"{str(self.shown)!r} is being written by another msopt run "
                            f"(process {pid or 'id unknown'}, lock {str(self.lock_path)!r}): "
                            f"wait for it to end, or give another output directory") from None
             except BaseException:

@@ -397,7 +397,7 @@ class FitResult(OptimizeResult):
         ----------
         path : str or os.PathLike
             The file, written at exactly this name (no suffix is added) and replaced if
-            it exists.
+            it exists, as a whole (written beside it, then renamed).
 
         Returns
         -------
@@ -422,8 +422,16 @@ class FitResult(OptimizeResult):
             arrays["data_" + key] = val
         if "lag_coefficients" in self:
             arrays["lag_coefficients"] = self.lag_coefficients
-        with open(path, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
-            np.savez_compressed(fh, **arrays)
+        # written beside the file and renamed over it: a reader (or an interrupted save)
+        # never sees half a file
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            with open(tmp, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
+                np.savez_compressed(fh, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         return path
 
     @classmethod

@@ -456,30 +456,18 @@ def _cmd_roots(args) -> int:
 
 def _write_roots(target: Path, res, out) -> list[Path]:
     """roots.json and roots.png written into a fresh directory next to ``target``, which
-    then replaces ``target`` as a whole (the previous one stays until the new one is
-    complete)."""
-    import shutil
-    import tempfile
-
+    then replaces ``target`` as a whole, one writer at a time (:class:`OutputDir`: the
+    previous one stays until the new one is complete; a directory with other files is
+    refused)."""
     from . import plotting
+    from ._outdir import OutputDir
 
-    target = target.resolve()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
-    try:
+    with OutputDir(target, owned=("roots.json", "roots.png")) as od:
+        tmp = od.stage()
         (tmp / "roots.json").write_text(json.dumps(out, indent=2))
         plotting.save(plotting.root_study_chart(res), tmp / "roots.png")
-        old = None
-        if target.exists():
-            old = target.with_name(f".{target.name}-old-{tmp.name[-8:]}")
-            target.rename(old)
-        tmp.rename(target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return [target / "roots.json", target / "roots.png"]
+        final = od.commit()
+    return [final / "roots.json", final / "roots.png"]
 
 
 def _cmd_flutter(args) -> int:

@@ -303,7 +303,7 @@ def test_a_build_into_a_locked_directory_is_refused(tmp_path):
     build(parse_spec(SECTION), out=out)
     before = files_of(out)
     fd = hold_lock(out)
-    busy = f"output: '{out}' is being written by another build (process {os.getpid()}"
+    busy = f"output: '{out}' is being written by another msopt run (process {os.getpid()}"
     try:
         t = time.perf_counter()
         r = run("build", write(tmp_path, FLAP), "--out", str(out), "--quiet")
@@ -340,7 +340,7 @@ def test_a_killed_build_leaves_no_lock(tmp_path):
         while not (lock.exists() and lock.read_text().strip() == str(p.pid)):
             assert p.poll() is None and time.perf_counter() - t < 60, p.stderr.read()
             time.sleep(0.01)
-        with pytest.raises(BuildError, match=rf"is being written by another build "
+        with pytest.raises(BuildError, match=rf"is being written by another msopt run "
                                              rf"\(process {p.pid}"):
             build(parse_spec(SECTION), out=out)
     finally:
@@ -392,7 +392,7 @@ def test_concurrent_builds_never_mix(tmp_path, delay):
         codes = [p.returncode for p in procs]
         assert 0 in codes and set(codes) <= {0, 2}, errs
         for c, e in zip(codes, errs, strict=True):
-            assert c == 0 or "is being written by another build (process" in e, e
+            assert c == 0 or "is being written by another msopt run (process" in e, e
         built_ = [sources[t] for t, c in zip(order, codes, strict=True) if c == 0]
         source = check_one_build(out)
         # one built: its outputs; both (one after the other): the last one's

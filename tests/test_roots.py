@@ -66,15 +66,24 @@ def test_study_validates_before_any_work():
 
 
 def test_cli_roots_writes_a_whole_directory(tmp_path):
+    """The study's directory is replaced as a whole (an earlier study's files go), one
+    writer at a time; a directory holding other files is refused and left as it is."""
     out = tmp_path / "study"
     out.mkdir()
-    (out / "stale.txt").write_text("from an earlier run")
-    r = subprocess.run([sys.executable, "-m", "msopt", "roots", "typical_section", "--lags",
-                        "2", "--starts", "2", "--jobs", "1", "--out", str(out), "--json",
-                        "--quiet"], capture_output=True, text=True, timeout=300)
+    (out / "roots.json").write_text("{}")  # an earlier study's
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("a user's file")
+    cmd = [sys.executable, "-m", "msopt", "roots", "typical_section", "--lags", "2",
+           "--starts", "2", "--jobs", "1", "--json", "--quiet"]
+    r = subprocess.run(cmd + ["--out", str(tmp_path / "mine")], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 2 and "notes.txt" in r.stderr, r.stderr
+    assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["notes.txt"]
+    r = subprocess.run(cmd + ["--out", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)
     assert sorted(p.name for p in out.iterdir()) == ["roots.json", "roots.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "study"]  # no lock left
     assert json.loads((out / "roots.json").read_text())["rows"] == res["rows"]
     assert {row["rule"] for row in res["rows"]} == {*RULES, "optimized", "multistart"}
     r = subprocess.run([sys.executable, "-m", "msopt", "roots", "typical_section",
