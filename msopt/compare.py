@@ -38,12 +38,28 @@ from .flight import SpeedSweep
 from .problem import Problem
 from .spec import SWEPT, FitSpec, run_fit, settings_of, spec_for
 
-__all__ = ["METHODS", "DEFAULT_LAGS", "ComparisonResult", "ComparisonRow", "FlutterCheck",
-           "compare", "SerialExecutor"]
+__all__ = ["METHODS", "DEFAULT_LAGS", "default_methods", "ComparisonResult",
+           "ComparisonRow", "FlutterCheck", "compare", "SerialExecutor"]
 
 METHODS = ("roger", "als", "nlp_fixed", "nlp_free", "nlp_preserve")
 # the root counts of a sweep (compare, root studies, [compare] of a problem file)
 DEFAULT_LAGS = tuple(range(2, 13))
+
+
+def default_methods(flutter: bool) -> tuple[str, ...]:
+    """The methods of a sweep when none are given: all of :data:`METHODS`,
+    ``nlp_preserve`` only with a flutter check.
+
+    Parameters
+    ----------
+    flutter : bool
+        Whether the sweep has a flutter check.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return tuple(m for m in METHODS if flutter or m != "nlp_preserve")
 
 
 @dataclass(frozen=True)
@@ -475,7 +491,7 @@ def compare(
         constraints = data.constraints if constraints is None else constraints
         data = data.aero
     if methods is None:
-        methods = [m for m in METHODS if flutter is not None or m != "nlp_preserve"]
+        methods = list(default_methods(flutter is not None))
     lags = [int(m) for m in lags]
     _check_options(lags, methods, target, jobs, flutter, flutter_target)
     baseline, keep = _flutter_baseline(data, flutter, methods)

@@ -263,11 +263,7 @@ class GustResponse:
                 for i, name in enumerate(self.labels)}
 
 
-def _time_grid(gust: DiscreteGust, flight: FlightCondition, settle: float, dt: float):
-    return _time_grid_V(gust, flight.V, settle, dt)
-
-
-def _time_grid_V(gust: DiscreteGust, V: float, settle: float, dt: float):
+def _time_grid(gust: DiscreteGust, V: float, settle: float, dt: float):
     n = int(np.ceil((gust.duration(V) + settle) / dt)) + 1
     return dt * np.arange(n)
 
@@ -327,7 +323,7 @@ def _simulate(system, V: float, gust: DiscreteGust, *, settle: float, dt: float,
     or a python-control StateSpace) driven by the gust's ``w`` and ``w'``."""
     from scipy.signal import lsim
 
-    t = _time_grid_V(gust, V, settle, dt)
+    t = _time_grid(gust, V, settle, dt)
     j, j_dot = _gust_inputs(system)
     w, w_dot = gust.velocity(t, V)
     labels = list(system.input_labels)
@@ -561,7 +557,7 @@ def table_gust_response(data, structure, flight: FlightCondition, gust: Discrete
     if data.n_g != 1:
         raise ValueError(f"table_gust_response needs one gust column, the table has "
                          f"n_g = {data.n_g}")
-    t = _time_grid(gust, flight, settle, dt)
+    t = _time_grid(gust, flight.V, settle, dt)
     n, omega = _fft_grid(t, dt, window)
     H = _table_on_grid(data, structure, flight, sensors, omega)
     w, _ = gust.velocity(t, flight.V)
@@ -658,7 +654,7 @@ def discrete_gust_loads(model, data, structure, gusts, sensors, *, settle: float
     system = model if loop is None else loop.system(model)
     _check_stable(system, flight.V)
     longest = max(gusts, key=lambda g: g.duration(flight.V))
-    t = _time_grid(longest, flight, settle, dt)
+    t = _time_grid(longest, flight.V, settle, dt)
     names = [s.name for s in sensors] + (hinge_labels(data) if hinges else [])
     settle_all = t[-1] - np.array([g.duration(flight.V) for g in gusts])
     kw = {"dt": dt, "outputs": names}

@@ -17,7 +17,7 @@ from typing import Literal
 import numpy as np
 
 from ._options import OptionError, check_options, int_range, names, option
-from .compare import DEFAULT_LAGS, METHODS
+from .compare import DEFAULT_LAGS, METHODS, default_methods
 
 __all__ = ["DataSection", "FlightSection", "TermRow", "ColumnRow", "ConstraintsSection",
            "WeightingSection", "SensorRow", "ActuatorRow", "ControlSection",
@@ -638,7 +638,7 @@ class CompareSection:
         no flutter check)."""
         if self.methods is not None:
             return self.methods
-        return tuple(m for m in METHODS if self.flutter or m != "nlp_preserve")
+        return default_methods(self.flutter)
 
 
 @dataclass(frozen=True, kw_only=True)
