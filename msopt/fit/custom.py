@@ -67,14 +67,55 @@ class SymbolicApproximation:
         constant ``DM`` otherwise).
     data : AeroData
         The table being fitted.
+    chained : ndarray of bool, shape (m - 1,), optional
+        Chained neighbouring roots (:class:`~msopt.fit.lags.LagBasis`: R upper
+        bidiagonal with ``c_l = sqrt(r_l r_{l+1})`` above chained roots, which may then
+        coincide). Default none: R diagonal.
     """
 
-    def __init__(self, *, A0, A1, A2, D, E, R, data: AeroData):
+    def __init__(self, *, A0, A1, A2, D, E, R, data: AeroData, chained=None):
         self.A0, self.A1, self.A2, self.D, self.E, self.R = A0, A1, A2, D, E, R
         self.data = data
+        m = int(D.shape[1])
+        self.chained = (np.zeros(max(m - 1, 0), dtype=bool) if chained is None
+                        else np.asarray(chained, dtype=bool).ravel().copy())
+        if self.chained.size != max(m - 1, 0):
+            raise ValueError(f"chained must have m - 1 = {m - 1} entries, got "
+                             f"{self.chained.size}")
+
+    def _functions(self):
+        """The lag functions of a chained R: their (p, q) and, per function, the root
+        indices and the product of the ``c_l`` (as expressions of R)."""
+        import casadi as ca
+
+        m = int(self.D.shape[1])
+        chain = np.concatenate([[0], np.cumsum(~self.chained)]).astype(int)
+        c = [ca.sqrt(self.R[lv] * self.R[lv + 1]) if self.chained[lv] else None
+             for lv in range(m - 1)]
+        out = []
+        for p in range(m):
+            num = 1.0
+            for q in range(p, m):
+                if chain[q] != chain[p]:
+                    break
+                if q > p:
+                    num = num * c[q - 1]
+                out.append((p, q, num))
+        return out
+
+    def _lag_products(self, coef):
+        """``sum_f coef_f D[:, p_f] E[q_f, :]`` for per-function coefficients."""
+        import casadi as ca
+
+        fs = self._functions()
+        Dp = ca.horzcat(*[self.D[:, p] for p, _, _ in fs])
+        Eq = ca.vertcat(*[self.E[q, :] for _, q, _ in fs])
+        n_r = self.D.shape[0]
+        return ca.mtimes(Dp * ca.repmat(ca.horzcat(*coef), n_r, 1), Eq)
 
     def Q(self, k: float):
-        """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20).
+        """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20; with chained roots the lag
+        part ``sum_f B_f(ik) D_{:, p_f} E_{q_f, :}`` of :class:`~msopt.fit.lags.LagBasis`).
 
         Parameters
         ----------
@@ -89,18 +130,41 @@ class SymbolicApproximation:
         import casadi as ca
 
         k = float(k)
+        poly_re = self.A0 - k**2 * self.A2
+        poly_im = k * self.A1
+        if self.chained.any():
+            cre, cim = [], []
+            for p, q, num in self._functions():
+                # s prod c / prod (s - r_l) at s = ik, one factor at a time
+                a, b = 0.0, k * num  # s * num = i k num
+                for lv in range(p, q + 1):
+                    r = self.R[lv]
+                    den = k**2 + r**2
+                    fr, fi = -r / den, -k / den  # 1 / (ik - r)
+                    a, b = a * fr - b * fi, a * fi + b * fr
+                cre.append(a)
+                cim.append(b)
+            return (poly_re + self._lag_products(cre), poly_im + self._lag_products(cim))
         den = k**2 + self.R**2
         cf = (k**2 / den).T
         cg = (-k * self.R / den).T
         n_r = self.D.shape[0]
-        re = self.A0 - k**2 * self.A2 + ca.mtimes(self.D * ca.repmat(cf, n_r, 1), self.E)
-        im = k * self.A1 + ca.mtimes(self.D * ca.repmat(cg, n_r, 1), self.E)
+        re = poly_re + ca.mtimes(self.D * ca.repmat(cf, n_r, 1), self.E)
+        im = poly_im + ca.mtimes(self.D * ca.repmat(cg, n_r, 1), self.E)
         return re, im
 
     def slope_at_zero(self):
         """``dQ~/d(ik)`` at k = 0: ``A1 - D R^-1 E`` (real), an (n_rows, n_cols) expression."""
         import casadi as ca
 
+        if self.chained.any():
+            coef = []
+            for p, q, num in self._functions():
+                den = 1.0
+                for lv in range(p, q + 1):
+                    den = den * (-self.R[lv])
+                coef.append(num / den)
+            return self.A1 + self._lag_products(coef)
         n_r = self.D.shape[0]
         return self.A1 - ca.mtimes(self.D * ca.repmat((1.0 / self.R).T, n_r, 1), self.E)
 

@@ -28,13 +28,23 @@ Each function ``f = (p, q)`` depends on the roots ``p..q``; with ``u_l = log(-r_
 
 and its slope at s = 0, ``B'_pq(0) = prod c / prod (-r)``, has
 ``d log B'_pq(0) / d u_l = ([l > p] + [l < q]) / 2 - 1``.
+
+The gauge: ``D B(s) E`` is unchanged by ``D S^-1, S E`` for every invertible S that
+commutes with R. Within a chain of n roots (R nonderogatory there: every ``c_l > 0``)
+those S are the polynomials in the chain's block, an n-dimensional family spanned by
+the matrices ``G_k`` whose last column is the unit vector ``e_{n-1-k}``
+(:func:`commutant_basis`; column by column ``G e_{j-1} = (R - r_j) G e_j / c_{j-1}``,
+``G_0 = I``; as the roots meet, ``G_k`` tends to the k-th power of the shift). The
+balanced gauge, the stationary point of ``||D S^-1||^2 + ||S E||^2`` over S, has
+``<G_k, E E^T - D^T D> = 0`` for every k (:func:`gauge_conditions`; for a single root
+the equal norms of D's column and E's row).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LagBasis"]
+__all__ = ["LagBasis", "commutant_basis", "gauge_conditions"]
 
 
 class LagBasis:
@@ -232,3 +242,120 @@ class LagBasis:
         T = np.eye(self.m)
         T[np.ix_(a, b)] = X
         return new, T
+
+
+def commutant_basis(roots, c) -> list:
+    """The matrices ``G_k`` (k = 0..n-1) spanning the matrices that commute with one
+    chain's block of R, as nested lists ``G[k][a][b]`` of scalars (upper triangular).
+
+    Written with scalar arithmetic only, so that the same code builds the numbers and
+    CasADi expressions of the roots.
+
+    Parameters
+    ----------
+    roots : sequence, length n
+        The chain's roots, ``r_0 .. r_{n-1}`` (floats or scalar expressions).
+    c : sequence, length n - 1
+        Its superdiagonal, ``c_l = sqrt(r_l r_{l+1})`` (non-zero).
+
+    Returns
+    -------
+    list of n nested lists, each n x n
+        ``G_0 = I``; ``G_k`` has the last column ``e_{n-1-k}``.
+    """
+    n = len(roots)
+    out = []
+    for k in range(n):
+        cols = [None] * n
+        cols[n - 1] = [1.0 if a == n - 1 - k else 0.0 for a in range(n)]
+        for j in range(n - 1, 0, -1):
+            v = cols[j]
+            # (R - r_j) v: entry a is (r_a - r_j) v_a + c_a v_{a+1}
+            w = [(roots[a] - roots[j]) * v[a] + (c[a] * v[a + 1] if a < n - 1 else 0.0)
+                 for a in range(n)]
+            cols[j - 1] = [x / c[j - 1] for x in w]
+        out.append([[cols[b][a] for b in range(n)] for a in range(n)])
+    return out
+
+
+def gauge_conditions(basis: LagBasis, D, E) -> np.ndarray:
+    """``<G_k, E_c E_c^T - D_c^T D_c>`` for every chain c and k, in root order (one
+    value per root): zero in the balanced gauge (module docstring).
+
+    Parameters
+    ----------
+    basis : LagBasis
+        The roots and chains.
+    D : array_like, shape (n_rows, m)
+        The lag matrix D.
+    E : array_like, shape (m, n_cols)
+        The lag matrix E.
+    """
+    D, E = np.asarray(D, dtype=float), np.asarray(E, dtype=float)
+    out = np.empty(basis.m)
+    for idx in _chains(basis):
+        M = E[idx] @ E[idx].T - D[:, idx].T @ D[:, idx]
+        G = np.asarray(commutant_basis(basis.roots[idx], basis.c[idx[:-1]]), dtype=float)
+        out[idx] = np.einsum("kab,ab->k", G, M)
+    return out
+
+
+def _chains(basis: LagBasis) -> list[np.ndarray]:
+    """The root indices of each chain, in order."""
+    return [np.flatnonzero(basis.chain == c) for c in np.unique(basis.chain)]
+
+
+def balance(basis: LagBasis, D, E, max_iter: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    """The same approximation in the balanced gauge: ``D S^-1, S E`` with S commuting
+    with R, found per chain by Newton steps on :func:`gauge_conditions` (S a polynomial
+    in the chain's block, the steps ``I + sum_k a_k G_k``, halved until
+    ``||D||^2 + ||E||^2`` decreases).
+
+    Parameters
+    ----------
+    basis : LagBasis
+        The roots and chains.
+    D : array_like, shape (n_rows, m)
+        The lag matrix D.
+    E : array_like, shape (m, n_cols)
+        The lag matrix E.
+    max_iter : int, optional
+        Cap on Newton steps per chain. Default 50.
+
+    Returns
+    -------
+    D, E : ndarray
+        The balanced pair (``D B(s) E`` the same up to round-off).
+    """
+    D, E = np.array(D, dtype=float), np.array(E, dtype=float)
+    for idx in _chains(basis):
+        G = np.asarray(commutant_basis(basis.roots[idx], basis.c[idx[:-1]]), dtype=float)
+        Dc, Ec = D[:, idx], E[idx]
+        if idx.size == 1:  # one root: equal norms (a scale)
+            dn, en = np.linalg.norm(Dc), np.linalg.norm(Ec)
+            if dn > 0 and en > 0:
+                D[:, idx], E[idx] = Dc * np.sqrt(en / dn), Ec / np.sqrt(en / dn)
+            continue
+        for _ in range(max_iter):
+            M1, M2 = Ec @ Ec.T, Dc.T @ Dc
+            h = np.einsum("kab,ab->k", G, M1 - M2)
+            size = np.trace(M1) + np.trace(M2)
+            if not size > 0 or np.abs(h).max() <= 1e-14 * size:
+                break
+            Gt = G.transpose(0, 2, 1)
+            H = np.einsum("kab,lab->kl", G, G @ M1 + M1 @ Gt + Gt @ M2 + M2 @ G)
+            step = -np.linalg.lstsq(H, h, rcond=None)[0]
+            t = 1.0
+            while t > 1e-6:
+                S = np.eye(idx.size) + t * np.einsum("k,kab->ab", step, G)
+                Dn, En = np.linalg.solve(S.T, Dc.T).T, S @ Ec
+                hn = np.einsum("kab,ab->k", G, En @ En.T - Dn.T @ Dn)
+                if (np.sum(Dn**2) + np.sum(En**2) < size
+                        or np.abs(hn).max() < np.abs(h).max()):
+                    break
+                t *= 0.5
+            else:
+                break
+            Dc, Ec = Dn, En
+        D[:, idx], E[idx] = Dc, Ec
+    return D, E

@@ -46,6 +46,7 @@ from ..constraints import ConstraintTable
 from ._common import default_roots, pick_roots, prepare, single_threaded
 from ._rowcon import RowConstraints
 from ._terms import build_term_system, coefficient_basis, lag_basis, lag_basis_derivative
+from .lags import LagBasis, balance
 from .als import _rebalance, fit_als
 from .custom import (
     Custom,
@@ -113,7 +114,8 @@ def _lin(mask: np.ndarray) -> list[int]:
 class _Builder:
     """One symbolic NLP for a table, its constraints, weights and extras."""
 
-    def __init__(self, data, table, W, m, fixed_roots, extras, settings, bounds):
+    def __init__(self, data, table, W, m, fixed_roots, extras, settings, bounds,
+                 chained=None):
         import casadi as ca
 
         self.ca = ca
@@ -121,6 +123,9 @@ class _Builder:
         self.n_r, self.n_c = data.n_rows, data.n_cols
         self.free = fixed_roots is None
         self.settings = settings
+        # chained neighbouring roots (LagBasis): R upper bidiagonal between them
+        self.chained = (np.zeros(max(m - 1, 0), dtype=bool) if chained is None
+                        else np.asarray(chained, dtype=bool).copy())
         self._variables(fixed_roots)
         parts = self._objective()
         self._fixed_variables()
@@ -129,8 +134,12 @@ class _Builder:
         self.p = self.sym.sym("p", 0, 1)
         self._gauge_and_order(blocks, scales)
         self._extra_rows(extras, parts, blocks, scales)
-        # the structured Hessian knows every built-in constraint; a Custom one needs AD
-        self.structured = not any(isinstance(c, Custom) for c in extras)
+        # the structured Hessian knows every built-in constraint of a diagonal R; a Custom
+        # one, or chained roots, need AD
+        self.custom = any(isinstance(c, Custom) for c in extras)
+        self.structured = not self.custom and not self.chained.any()
+        self._args = (data, table, W, m, fixed_roots, extras, settings, bounds)
+        self._chained_nlps = {}
         self._constraint_vector(blocks, scales)
         self._variable_bounds(bounds)
         self.g_fun = ca.Function("g", [self.x, self.p], [self.g])
@@ -138,6 +147,16 @@ class _Builder:
         self.block_sizes = [int(b[0].shape[0]) for b in blocks]
         self._solver = None
         self._scale = None
+
+    def with_chains(self, chained) -> _Builder:
+        """The same NLP with these neighbouring roots chained (built once per set of
+        chains and kept)."""
+        key = tuple(bool(c) for c in np.asarray(chained, dtype=bool))
+        if not any(key):
+            return self
+        if key not in self._chained_nlps:
+            self._chained_nlps[key] = _Builder(*self._args, chained=np.array(key))
+        return self._chained_nlps[key]
 
     def _variables(self, fixed_roots) -> None:
         """The unknowns ``x`` (D, E, with free roots R, then A0, A1, A2, each matrix
@@ -166,7 +185,8 @@ class _Builder:
         A0 = ca.reshape(x[self.slices["A0"]], n_r, n_c)
         A1 = ca.reshape(x[self.slices["A1"]], n_r, n_c)
         A2 = ca.reshape(x[self.slices["A2"]], n_r, n_c)
-        self.ap = SymbolicApproximation(A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, data=self.data)
+        self.ap = SymbolicApproximation(A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, data=self.data,
+                                        chained=self.chained)
 
     def _objective(self) -> dict:
         """The objective, Eq. 30 squared, from the weighted residual vector (``residual``,
@@ -251,16 +271,45 @@ class _Builder:
         return blocks, scales
 
     def _gauge_and_order(self, blocks, scales) -> None:
-        """Append the gauge (balanced norms of each column of D and row of E) and, with
-        free roots, their ordering with the minimum relative gap."""
+        """Append the gauge (balanced norms of each column of D and row of E; with chained
+        roots the balanced gauge of each chain, :func:`~msopt.fit.lags.gauge_conditions`)
+        and, with free roots, their ordering: the minimum relative gap between roots
+        not chained, ``r_{l+1} <= r_l`` between chained ones (they may meet)."""
         ca, ap, m = self.ca, self.ap, self.m
-        gauge = ca.sum1(ap.D**2).T - ca.sum2(ap.E**2)
+        if self.chained.any():
+            gauge = self._chain_gauge()
+        else:
+            gauge = ca.sum1(ap.D**2).T - ca.sum2(ap.E**2)
         blocks.append((gauge, 0.0, 0.0, "gauge", True, "gauge"))
         scales.append(np.ones(m))
         if self.free and m > 1:
-            order = (1 + self.settings.gap()) * ap.R[: m - 1] - ap.R[1:]
+            ratio = ca.DM(np.where(self.chained, 1.0, 1.0 + self.settings.gap()))
+            order = ratio * ap.R[: m - 1] - ap.R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
             scales.append(np.ones(m - 1))
+
+    def _chain_gauge(self):
+        """``<G_k, E_c E_c^T - D_c^T D_c>`` per chain c and k (one row per root), with
+        the commutant basis ``G_k`` of the chain's block of R as expressions of R."""
+        from .lags import commutant_basis
+
+        ca, ap, m = self.ca, self.ap, self.m
+        chain = np.concatenate([[0], np.cumsum(~self.chained)])
+        rows = []
+        for c in np.unique(chain):
+            idx = [int(i) for i in np.flatnonzero(chain == c)]
+            r = [ap.R[i] for i in idx]
+            cc = [ca.sqrt(r[a] * r[a + 1]) for a in range(len(idx) - 1)]
+            G = commutant_basis(r, cc)
+            M = {(a, b): ca.dot(ap.E[idx[a], :], ap.E[idx[b], :])
+                 - ca.dot(ap.D[:, idx[a]], ap.D[:, idx[b]])
+                 for a in range(len(idx)) for b in range(a, len(idx))}
+            for Gk in G:
+                rows.append(sum((Gk[a][b] * M[a, b] for a, b in M
+                                 if not (isinstance(Gk[a][b], float) and Gk[a][b] == 0.0)),
+                                self.sym(0.0)))
+        assert len(rows) == m
+        return ca.vertcat(*rows)
 
     def _extra_rows(self, extras, parts, blocks, scales) -> None:
         """Append the blocks of the extra constraints (rows scaled by ``max(1, max |Q|)``);
@@ -482,21 +531,46 @@ class _Builder:
         D, E, R, *_ = self.unpack(x)
         W2 = np.concatenate([self.W, self.W], axis=0) ** 2  # (2 n_k, n_r, n_c)
         k = self.data.k
-        Phi2 = lag_basis(k, R) ** 2  # (2 n_k, m)
         Z2 = coefficient_basis(k) ** 2  # (2 n_k, 3)
         c = 2.0 / scale
-        hD = c * np.einsum("lij,lp,pj->ip", W2, Phi2, E**2, optimize=True)
-        hE = c * np.einsum("lij,lp,ip->pj", W2, Phi2, D**2, optimize=True)
         hA = c * np.einsum("lij,la->aij", W2, Z2, optimize=True)
-        hR = np.zeros(R.size)
-        if self.free:
-            dPhi2 = lag_basis_derivative(k, R) ** 2
-            hR = c * np.einsum("lij,lp,ip,pj->p", W2, dPhi2, D**2, E**2, optimize=True)
+        if self.chained.any():
+            hD, hE, hR = self._chained_scale(D, E, R, W2, c)
+        else:
+            Phi2 = lag_basis(k, R) ** 2  # (2 n_k, m)
+            hD = c * np.einsum("lij,lp,pj->ip", W2, Phi2, E**2, optimize=True)
+            hE = c * np.einsum("lij,lp,ip->pj", W2, Phi2, D**2, optimize=True)
+            hR = np.zeros(R.size)
+            if self.free:
+                dPhi2 = lag_basis_derivative(k, R) ** 2
+                hR = c * np.einsum("lij,lp,ip,pj->p", W2, dPhi2, D**2, E**2, optimize=True)
         h = self.pack(hD, hE, hR, hA[0], hA[1], hA[2])
         sigma = np.ones(self.n_x)
         ok = np.isfinite(h) & (h > 1e-300)
         sigma[ok] = np.exp2(np.round(-0.5 * np.log2(h[ok])))
         return sigma
+
+    def _chained_scale(self, D, E, R, W2, c):
+        """The Gauss-Newton diagonal of D, E and the roots for chained roots: the squared
+        derivatives of each term's residual rows, summed with the weights."""
+        basis = LagBasis(R, self.chained)
+        k = self.data.k
+        Phi = basis.rows(k)  # (L, n_f)
+        onep = np.eye(self.m)[basis.pf]  # (n_f, m): function -> its p
+        oneq = np.eye(self.m)[basis.qf]
+        dD = np.einsum("lf,fp,fj->lpj", Phi, onep, E[basis.qf])  # d res_ij / d D_ip
+        dE = np.einsum("lf,fq,if->liq", Phi, oneq, D[:, basis.pf])  # d res_ij / d E_qj
+        hD = c * np.einsum("lij,lpj->ip", W2, dD**2, optimize=True)
+        hE = c * np.einsum("lij,liq->qj", W2, dE**2, optimize=True)
+        hR = np.zeros(R.size)
+        if self.free:
+            dPhi = basis.rows_du(k) / R[basis.dep_l][None, :]  # by r, per dependency
+            onel = np.eye(self.m)[basis.dep_l]
+            f = basis.dep_f
+            dR = np.einsum("ld,dr,id,dj->lijr", dPhi, onel,
+                           D[:, basis.pf[f]], E[basis.qf[f]], optimize=True)
+            hR = c * np.einsum("lij,lijr->r", W2, dR**2, optimize=True)
+        return hD, hE, hR
 
     def pack(self, D, E, R, A0, A1, A2) -> np.ndarray:
         x = np.zeros(self.n_x)
@@ -815,6 +889,7 @@ class _Candidate:
     start: int  # index of the start
     projected: bool  # Ipopt started at a projected optimum
     warm_start_eps: float
+    builder: _Builder | None = None  # the NLP of the point (its chains)
     fell_back: bool = False  # the warm start is kept because Ipopt did not converge
     ipopt_eps: float | None = None  # Ipopt's eps_t where the warm start is kept instead
 
@@ -982,10 +1057,12 @@ def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots
     at_optimum = False
     if settings.varpro_max_iter:
         phase("projection")
-        ws, at_optimum = _projected(p.data, p.table, p.W, ws, settings.varpro_max_iter,
-                                    p.root_box, linear)
+        ws, at_optimum, chained = _projected(p.data, p.table, p.W, ws,
+                                             settings.varpro_max_iter, p.root_box, linear)
         # a Custom constraint is not in the projection: its point is no optimum
-        at_optimum = at_optimum and builder.structured
+        at_optimum = at_optimum and not builder.custom
+        if chained.any():  # Ipopt in the basis of the chains the projection ended in
+            builder = builder.with_chains(chained)
     x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
     ws_viol, ws_extra_v = builder.violations(x0)
     ws_feasible = ws_viol <= feas_tol
@@ -995,6 +1072,9 @@ def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots
     eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
     if not p.extra:
         x, eps, viol = _polished(p, builder, x, eps, viol, feas_tol)
+    if builder.chained.any():
+        log.info("start %d: Ipopt in the chained basis %s: %s, eps %.6g", index,
+                 builder.chained.astype(int).tolist(), stats.get("return_status"), eps)
     status = str(stats.get("return_status", "unknown"))
     ok = bool(stats.get("success", False))
     # Ipopt started at an optimum (the projected warm start often is one) may end a
@@ -1013,6 +1093,7 @@ def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots
         x=x, eps_total=eps, converged=converged, feasible=feasible, violation=viol,
         extra_violations=extra_v, status=status, iterations=int(stats.get("iter_count", 0)),
         start=index, projected=at_optimum, warm_start_eps=float(ws.eps_total),
+        builder=builder,
     )
     # the warm start is a candidate too: the result is never worse than it
     if ws_feasible and (not feasible or eps > ws.eps_total):
@@ -1112,10 +1193,15 @@ def _result(problem: _Problem, builder: _Builder, best: _Candidate, records, msg
     """The fit result at the best candidate, in the balanced gauge with its roots sorted
     nearest zero first."""
     p = problem
+    builder = best.builder or builder
     D, E, R, A0, A1, A2 = builder.unpack(best.x)
-    D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
-    order = np.argsort(-R, kind="stable")
-    D, E, R = D[:, order], E[order], R[order]
+    chained = builder.chained
+    if chained.any():  # sorted by the order constraints; balanced per chain
+        D, E = balance(LagBasis(R, chained), D, E)
+    else:
+        D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
+        order = np.argsort(-R, kind="stable")
+        D, E, R = D[:, order], E[order], R[order]
     ipopt = SolverStats(
         status=str(best.status), iterations=int(best.iterations),
         objective=float(best.eps_total) ** 2, constraint_violation=float(best.violation),
@@ -1150,15 +1236,24 @@ class _Point(NamedTuple):
 
 def _projected(data, table, W, ws, max_iter, free=None, linear=None):
     """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`), over
-    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots, with the
-    ``linear`` extra constraints (a :class:`~msopt.fit._rowcon.RowConstraints`) met
-    exactly;
+    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots
+    (:func:`_free_projection`: chains where roots meet), with the ``linear`` extra
+    constraints (a :class:`~msopt.fit._rowcon.RowConstraints`) met exactly (diagonal R);
     without them then one ALS cycle (which never raises eps_t); the ALS result where the
     projection does not improve on it or cannot start. Also whether the projection
     stopped before its step cap (the start is then an optimum of the same problem, and
-    Ipopt is started as from one)."""
+    Ipopt is started as from one) and the chained neighbours of the point's roots."""
+    none = np.zeros(max(ws.R.size - 1, 0), dtype=bool)
     if linear is not None:
-        return _projected_constrained(data, table, W, ws, max_iter, free, linear)
+        return (*_projected_constrained(data, table, W, ws, max_iter, free, linear), none)
+    if free is not None:
+        return _free_projection(data, table, W, ws, max_iter, free)
+    return (*_projected_diagonal(data, table, W, ws, max_iter, None), none)
+
+
+def _projected_diagonal(data, table, W, ws, max_iter, free=None):
+    """:func:`_projected` with a diagonal R (no chains, no extra constraints): the point
+    and whether the projection stopped before its cap."""
     R = ws.R
     try:
         if free is None:
@@ -1182,6 +1277,51 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=None):
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
+def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
+    """Neighbours ``l, l + 1`` of sorted roots that sit on the minimum relative gap."""
+    R = np.asarray(R, dtype=float)
+    return np.abs(R[1:] - (1 + gap) * R[:-1]) <= rtol * np.abs(R[1:])
+
+
+def _free_projection(data, table, W, ws, max_iter, free):
+    """The free-root projection: with a diagonal R at the minimum gap (a safeguard),
+    then, where roots end on that gap, those neighbours chained
+    (:class:`~msopt.fit.lags.LagBasis`, the same approximation) and the projection
+    continued with them free to meet. Returns the point, whether the last projection
+    stopped before its cap, and the chains."""
+    import os
+    lo, hi, gap = free
+    pt, stopped = _projected_diagonal(data, table, W, ws, max_iter, free)
+    m = pt.R.size
+    ch = _at_gap(pt.R, gap) if m > 1 else np.zeros(0, dtype=bool)
+    chain_iter = int(os.environ.get("MSOPT_CHAIN_ITER", "0"))
+    if not ch.any() or os.environ.get("MSOPT_NOCHAIN"):
+        return pt, stopped, np.zeros(max(m - 1, 0), dtype=bool)
+    basis, D, E = LagBasis(pt.R), pt.D, pt.E
+    for lv in np.flatnonzero(ch):
+        basis, T = basis.with_chain(int(lv))
+        E, D = T @ E, np.linalg.solve(T.T, D.T).T
+    D, E = balance(basis, D, E)
+    R = pt.R
+    if chain_iter:
+        try:
+            D2, E2, R2, eps2, steps2, ch2 = refine_lags_and_roots(
+                data, table, W, R, E, bounds=(lo, hi), gap=gap, max_iter=chain_iter,
+                chained=basis.chained)
+        except ValueError as exc:
+            log.info("chained projection cannot start (%s)", exc)
+        else:
+            log.info("chained projection: %d steps, eps %.6g -> %.6g", steps2,
+                     pt.eps_total, eps2)
+            if eps2 <= pt.eps_total:
+                basis = LagBasis(R2, ch2)
+                D, E = balance(basis, D2, E2)
+                R = R2
+                stopped = steps2 < chain_iter
+    A0, A1, A2, eps = projected_coefficients(data, table, W, basis, D, E)
+    return _Point(D, E, R, A0, A1, A2, eps), stopped, basis.chained.copy()
+
+
 def _projected_constrained(data, table, W, ws, max_iter, free, rc):
     """:func:`_projected` with linear extra constraints, met exactly at every step: the
     projection without them first, then its optimum continued into the constraints (a
@@ -1191,7 +1331,7 @@ def _projected_constrained(data, table, W, ws, max_iter, free, rc):
     search; README "Flutter-preserving fits" has the figures). The ALS point, which does
     not meet the constraints, is returned when the continuation cannot start (e.g. more
     exact constraints on a row than lag states)."""
-    free_ws, _ = _projected(data, table, W, ws, max_iter, free)
+    free_ws, _ = _projected_diagonal(data, table, W, ws, max_iter, free)
     a = _constrained_from(data, table, W, free_ws.R, free_ws.E, free, rc, max_iter)
     if a is None:
         return ws, False
@@ -1232,9 +1372,15 @@ def _polish(builder, data, table, W, x):
     """The point with Ipopt's D, E, R (balanced gauge) and the coefficients A0-A2 of the
     term-by-term least squares that meet the table constraints exactly; its eps_t."""
     D, E, R, *_ = builder.unpack(x)
-    D, E = _rebalance(D, E)
-    sysR = build_term_system(data, table, W, R)
-    v = D[:, None, :] * E.T[None, :, :]
+    if builder.chained.any():
+        basis = LagBasis(R, builder.chained)
+        D, E = balance(basis, D, E)
+        sysR = build_term_system(data, table, W, basis)
+        v = basis.lag_coefficients(D, E)
+    else:
+        D, E = _rebalance(D, E)
+        sysR = build_term_system(data, table, W, R)
+        v = D[:, None, :] * E.T[None, :, :]
     a = sysR.coefficients(v)
     return builder.pack(D, E, R, a[..., 0], a[..., 1], a[..., 2]), sysR.eps_total(v)
 
