@@ -21,7 +21,45 @@ from .aero import AeroData
 from .constraints import ConstraintTable
 
 __all__ = ["FitResult", "StartRecord", "SolverStats", "evaluate_approximation", "fit_errors",
-           "constraint_violations", "slope_at_zero"]
+           "constraint_violations", "slope_at_zero", "lag_matrix"]
+
+
+def lag_matrix(roots, chained=None) -> np.ndarray:
+    """The matrix R of Eq. 4 from its roots and chains: the roots on the diagonal and,
+    above each chained pair ``(l, l + 1)``, ``c_l = sqrt(r_l r_{l+1})`` (upper
+    bidiagonal; a Jordan block where chained roots are equal).
+
+    Chained roots span the same approximations as distinct diagonal ones while they
+    differ (R is similar to ``diag(roots)``) and stay well conditioned as they meet,
+    with the same m lag states (:class:`msopt.fit.lags.LagBasis`).
+
+    Parameters
+    ----------
+    roots : array_like, shape (m,)
+        The roots (negative), in the order of R's rows.
+    chained : array_like of bool, shape (m - 1,), optional
+        ``chained[l]``: roots l and l + 1 are chained. Default: none (R diagonal).
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+
+    Raises
+    ------
+    ValueError
+        ``chained`` of the wrong length, or a chained pair that is not of two negative
+        roots.
+    """
+    r = np.asarray(roots, dtype=float).ravel()
+    ch = np.zeros(max(r.size - 1, 0), dtype=bool) if chained is None else \
+        np.asarray(chained, dtype=bool).ravel()
+    if ch.size != max(r.size - 1, 0):
+        raise ValueError(f"chained must have m - 1 = {r.size - 1} entries, got {ch.size}")
+    if ch.any() and ((r[:-1][ch] >= 0) | (r[1:][ch] >= 0)).any():
+        raise ValueError(f"chained roots must be negative, got {r.tolist()}")
+    c = np.zeros(ch.size)
+    c[ch] = np.sqrt(r[:-1][ch] * r[1:][ch])
+    return np.diag(r) + np.diag(c, 1)
 
 
 def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
@@ -34,11 +72,16 @@ def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
     Parameters
     ----------
     A0, A1, A2 : ndarray, shape (n_rows, n_cols)
+        The coefficient matrices.
     D : ndarray, shape (n_rows, m)
+        The lag matrix D.
     E : ndarray, shape (m, n_cols)
-    R : ndarray, shape (m,)
-        Diagonal of R (the roots).
+        The lag matrix E.
+    R : ndarray, shape (m,) or (m, m)
+        The roots (R diagonal), or the matrix R itself (upper bidiagonal where roots
+        are chained, :meth:`FitResult.lag_matrix`).
     k : array_like, shape (n,)
+        Reduced frequencies.
 
     Returns
     -------
@@ -46,11 +89,16 @@ def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
     """
     k = np.atleast_1d(np.asarray(k, dtype=float))
     s = 1j * k
-    lag = s[:, None] / (s[:, None] - np.asarray(R)[None, :])  # (n, m)
-    return (
-        A0[None] + s[:, None, None] * A1[None] + (s**2)[:, None, None] * A2[None]
-        + np.einsum("im,lm,mj->lij", D, lag, E)
-    )
+    R = np.asarray(R)
+    base = A0[None] + s[:, None, None] * A1[None] + (s**2)[:, None, None] * A2[None]
+    if R.ndim == 2:  # (s I - R)^-1 E s by one solve per point
+        m = R.shape[0]
+        lhs = s[:, None, None] * np.eye(m)[None] - R[None]
+        rhs = np.broadcast_to(np.asarray(E, dtype=complex)[None], (s.size, *np.shape(E)))
+        X = np.linalg.solve(lhs, rhs) * s[:, None, None]
+        return base + np.einsum("im,lmj->lij", D, X)
+    lag = s[:, None] / (s[:, None] - R[None, :])  # (n, m)
+    return base + np.einsum("im,lm,mj->lij", D, lag, E)
 
 
 def fit_errors(data: AeroData, Qfit: np.ndarray, W: np.ndarray) -> dict:
@@ -90,16 +138,21 @@ def slope_at_zero(A1, D, E, R) -> np.ndarray:
     A1 : array_like, shape (n_rows, n_cols)
         Coefficient of ``s_bar`` in Eq. 18.
     D : array_like, shape (n_rows, m)
+        The lag matrix D.
     E : array_like, shape (m, n_cols)
-    R : array_like, shape (m,)
-        Diagonal of R (the roots, non-zero).
+        The lag matrix E.
+    R : array_like, shape (m,) or (m, m)
+        The roots (non-zero; R diagonal), or the matrix R (chained roots).
 
     Returns
     -------
     ndarray, shape (n_rows, n_cols)
         The slope ``A1 - D R^-1 E``.
     """
-    return np.asarray(A1) - (np.asarray(D) / np.asarray(R)[None, :]) @ np.asarray(E)
+    R = np.asarray(R)
+    if R.ndim == 2:
+        return np.asarray(A1) - np.asarray(D) @ np.linalg.solve(R, np.asarray(E))
+    return np.asarray(A1) - (np.asarray(D) / R[None, :]) @ np.asarray(E)
 
 
 def constraint_violations(data: AeroData, table: ConstraintTable, Qfit, A2, *,
@@ -259,8 +312,13 @@ class FitResult(OptimizeResult):
         Diagonal of R. For the minimum-state fits ``R = roots``; for Roger's form
         every root is repeated once per row or per column, whichever is fewer
         (``n_lag_states = m * min(n_rows, n_cols)``; see :func:`msopt.fit.fit_roger`).
+    chained : ndarray of bool, shape (n_lag_states - 1,)
+        ``chained[l]``: roots l and l + 1 are chained, R has ``sqrt(r_l r_{l+1})`` above
+        them (:func:`lag_matrix`); equal chained roots form a Jordan block (confluent
+        lag terms ``s / (s - r)^j``). All False for a diagonal R.
     roots : ndarray, shape (m,)
-        The distinct denominator roots, sorted decreasing (closest to 0 first).
+        The denominator roots, sorted decreasing (closest to 0 first); chained roots
+        may be equal.
     n_lag_states : int
         Aerodynamic lag states of the state-space realization.
     method : str
@@ -306,6 +364,27 @@ class FitResult(OptimizeResult):
             f"eps_total={self.get('eps_total', float('nan')):.6g}, "
             f"success={self.get('success')}, message={self.get('message')!r})"
         )
+
+    def lag_matrix(self) -> np.ndarray:
+        """The matrix R of Eq. 4, shape (n_lag_states, n_lag_states): ``diag(R)``, with
+        the chained pairs' entries above the diagonal (:func:`lag_matrix`)."""
+        return lag_matrix(self.R, self.get("chained"))
+
+    @property
+    def coalesced(self) -> list[tuple[int, int]]:
+        """The chains of R: ``(first, last)`` root index of each group of chained roots
+        (empty for a diagonal R)."""
+        ch = np.asarray(self.get("chained", np.zeros(0, dtype=bool)), dtype=bool)
+        out, start = [], None
+        for lv, c in enumerate(ch):
+            if c and start is None:
+                start = lv
+            if not c and start is not None:
+                out.append((start, lv))
+                start = None
+        if start is not None:
+            out.append((start, ch.size))
+        return out
 
     def gust_term_errors(self) -> dict:
         """The fit quality of each term of the gust columns: ``max_k |Q~ - Q|`` relative
@@ -361,7 +440,13 @@ class FitResult(OptimizeResult):
             raise ValueError(f"k must be finite real numbers, got {kk!r}")
         if kk.ndim != 1:
             raise ValueError(f"k must be a scalar or a 1-d array, got shape {kk.shape}")
-        return evaluate_approximation(self.A0, self.A1, self.A2, self.D, self.E, self.R, k)
+        return evaluate_approximation(self.A0, self.A1, self.A2, self.D, self.E,
+                                      self._r_for_evaluation(), k)
+
+    def _r_for_evaluation(self) -> np.ndarray:
+        """R as the evaluation needs it: the roots, or the matrix where roots are chained."""
+        ch = self.get("chained")
+        return self.lag_matrix() if ch is not None and np.any(ch) else np.asarray(self.R)
 
     def weighted_magnitudes(self) -> np.ndarray:
         """Eq. 32 for the weights of this fit."""
@@ -375,6 +460,7 @@ class FitResult(OptimizeResult):
             "n_lag_states": int(self.n_lag_states),
             "roots": [float(r) for r in self.roots],
             "root_activity": list(self.get("root_activity", [])),
+            "chained": [bool(c) for c in self.get("chained", [])],
             "solver_status": self.get("solver_status"),  # NLP only, else None
             "starts": _plain(self.get("starts")),
             "warm_start_eps": self.get("warm_start_eps"),
@@ -417,6 +503,8 @@ class FitResult(OptimizeResult):
             arrays["data_" + key] = val
         if "lag_coefficients" in self:
             arrays["lag_coefficients"] = self.lag_coefficients
+        arrays["chained"] = np.asarray(self.get("chained", np.zeros(max(np.size(self.R) - 1, 0))),
+                                       dtype=bool)
         return arrays
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -480,6 +568,13 @@ class FitResult(OptimizeResult):
         )
         if "lag_coefficients" in z:
             res["lag_coefficients"] = z["lag_coefficients"]
+        # files written before chained roots existed: R diagonal
+        n = max(np.size(res["R"]) - 1, 0)
+        res["chained"] = np.asarray(z["chained"], dtype=bool) if "chained" in z else \
+            np.zeros(n, dtype=bool)
+        if res["chained"].shape != (n,):
+            raise ValueError(f"{source!r}: chained has shape {res['chained'].shape}, expected "
+                             f"({n},) for {n + 1} lag states")
         return res
 
     @classmethod
@@ -563,15 +658,20 @@ def load_arrays(path: str | os.PathLike) -> dict:
 def finish_result(
     *, data: AeroData, table: ConstraintTable, W: np.ndarray, weighting: str,
     A0, A1, A2, D, E, R, roots, method: str, history, success: bool, message: str,
-    nit: int, time_s: float, status: str = "", **extra,
+    nit: int, time_s: float, status: str = "", chained=None, **extra,
 ) -> FitResult:
-    """Assemble a :class:`FitResult`, computing the errors from the matrices."""
-    Qfit = evaluate_approximation(A0, A1, A2, D, E, R, data.k)
+    """Assemble a :class:`FitResult`, computing the errors from the matrices (R from
+    the roots ``R`` and the ``chained`` pairs, :func:`lag_matrix`)."""
+    R = np.asarray(R, dtype=float)
+    ch = np.zeros(max(R.size - 1, 0), dtype=bool) if chained is None else \
+        np.asarray(chained, dtype=bool).copy()
+    Rm = lag_matrix(R, ch) if ch.any() else R
+    Qfit = evaluate_approximation(A0, A1, A2, D, E, Rm, data.k)
     err = fit_errors(data, Qfit, W)
     viol = constraint_violations(data, table, Qfit, A2, A0=A0,
-                                 slope=slope_at_zero(A1, D, E, R))
+                                 slope=slope_at_zero(A1, D, E, Rm))
     res = FitResult(
-        A0=A0, A1=A1, A2=A2, D=D, E=E, R=np.asarray(R, dtype=float),
+        A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, chained=ch,
         roots=np.asarray(roots, dtype=float), n_lag_states=int(np.size(R)), method=method,
         weighting=weighting, weights=W, eps_total=err["eps_total"],
         column_errors=err["column_errors"], term_errors=err["term_errors"],

@@ -452,7 +452,7 @@ def _state_equation(fit: FitResult, structure: Structure, flight: FlightConditio
     A[n_s : 2 * n_s, n_s : 2 * n_s] = -Minv @ Bt
     A[n_s : 2 * n_s, 2 * n_s :] = q * Minv @ Ds
     A[2 * n_s :, n_s : 2 * n_s] = Es
-    A[2 * n_s :, 2 * n_s :] = (V / d.b) * np.diag(R)
+    A[2 * n_s :, 2 * n_s :] = (V / d.b) * fit.lag_matrix()  # bidiagonal where chained
     B = np.zeros((n_x, n_u))
     B[n_s : 2 * n_s] = Minv @ F_in
     # lag-state inputs: E_c delta', E_g w' / V

@@ -219,6 +219,14 @@ def _compare_parser(sub, common) -> None:
                         "free-root fits of each table (default --lags 8)")
 
 
+def _chain_text(roots, first: int, last: int) -> str:
+    """One chain of roots in words: its roots, and "Jordan block" where they are equal."""
+    r = np.asarray(roots)[first:last + 1]
+    equal = np.ptp(r) <= 1e-9 * float(np.abs(r).max())
+    vals = ", ".join(f"{x:.5g}" for x in r)
+    return f"{vals} (Jordan block)" if equal else vals
+
+
 def _roots_parser(sub, common) -> None:
     rt = sub.add_parser(
         "roots", parents=[common],
@@ -448,6 +456,9 @@ def _cmd_fit(args) -> int:
     print(f"method        {res.method}   weighting {res.weighting}")
     print(f"lag states    {res.n_lag_states}")
     print(f"roots         {np.array2string(res.roots, precision=5, separator=', ')}")
+    if res.coalesced:
+        print("chained roots " + "; ".join(_chain_text(res.roots, a, b) for a, b in res.coalesced)
+              + " (R upper bidiagonal there, m lag states)")
     if res.get("root_activity"):
         active = [f"{r:.5g}: {a}" for r, a in zip(res.roots, res.root_activity, strict=True)
                   if a != "free"]

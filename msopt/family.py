@@ -259,7 +259,8 @@ class ModelFamily:
                              f"{self.kind!r}")
         f0 = self.fit.fits[0]
         for mach, f in zip(self.fit.machs, self.fit.fits, strict=True):
-            if not (np.array_equal(f.R, f0.R) and np.array_equal(f.E, f0.E)):
+            if not (np.array_equal(f.lag_matrix(), f0.lag_matrix())
+                    and np.array_equal(f.E, f0.E)):
                 raise ValueError(f"ModelFamily: the fit at Mach {mach:g} has other roots or "
                                  f"another E than the one at Mach {self.fit.machs[0]:g}: "
                                  f"not a family with shared lag states")
@@ -316,6 +317,7 @@ class ModelFamily:
         return finish_result(
             data=data, table=table, W=W, weighting=f0.weighting, A0=mix("A0"), A1=mix("A1"),
             A2=mix("A2"), D=mix("D"), E=f0.E, R=f0.R, roots=f0.roots, method="family",
+            chained=f0.get("chained"),
             history=[], success=bool(self.fit.success),
             message=f"interpolated ({self.kind}) between the fitted Mach numbers "
                     f"{self.machs.tolist()}",

@@ -899,7 +899,7 @@ def _diagnose(lam, vec, fit, structure, fc, tol):
     if d.rigid_modes:
         kin = rigid_kinematics(d)
         R = list(d.rigid_modes)
-        S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)
+        S = slope_at_zero(fit.A1, fit.D, fit.E, fit.lag_matrix())
         res = kin.residual(np.asarray(fit.A0)[:, R], S[:, R], d.b)
         if res > 1e-6:
             return (f"real root from the rigid-body columns: the fit breaks rigid-body "
@@ -1114,7 +1114,7 @@ def _quasi_steady_references(fit, structure, fc, p_ref, phi_ref, omega_low, zero
     all branches with the penalty on the neutral zero roots."""
     data = fit.data
     n_s = data.n_s
-    S = slope_at_zero(fit.A1, fit.D, fit.E, fit.R)[:n_s, :n_s]
+    S = slope_at_zero(fit.A1, fit.D, fit.E, fit.lag_matrix())[:n_s, :n_s]
     A = _pk_matrix(np.linalg.inv(structure.M), structure.B, structure.K, fc.q, data.b, fc.V,
                    np.asarray(fit.A0)[:n_s, :n_s], S)
     lq, vq = _upper_half(*np.linalg.eig(A), n_s, omega_low)

@@ -81,6 +81,12 @@ def _fit_html(s: dict, outputs: dict) -> list[str]:
                             ["free root", "constraint it sits on"]))
     else:
         parts.append("<p>Roots: " + ", ".join(f"{r:.5g}" for r in fit["roots"]) + "</p>")
+    chained = fit.get("chained") or []
+    if any(chained):
+        pairs = ", ".join(f"{fit['roots'][lv]:.5g} with {fit['roots'][lv + 1]:.5g}"
+                          for lv, c in enumerate(chained) if c)
+        parts.append("<p>Chained roots (R upper bidiagonal, a Jordan block where they are "
+                     f"equal): {html.escape(pairs)}</p>")
     parts.append("<p>Constraints: " + "; ".join(html.escape(c) for c in s["constraints"])
                  + "</p>")
     ev = fit.get("extra_violations") or {}

@@ -430,7 +430,7 @@ def _member(res: FitResult, rows: slice, data, table, W, wname: str,
     and R, its errors against its own table and weights, the violations of its own extra
     constraints (named ``prefix`` + name in the stacked fit)."""
     keep = ("solver_status", "ipopt", "starts", "warm_start_eps", "free_roots", "best_start",
-            "root_activity", "root_bounds", "min_gap")
+            "root_activity", "root_bounds", "min_gap", "chained")
     extra_v = {k[len(prefix):]: v for k, v in res.get("extra_violations", {}).items()
                if k.startswith(prefix)}
     return finish_result(

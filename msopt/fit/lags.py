@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..approximation import lag_matrix
+
 __all__ = ["LagBasis"]
 
 
@@ -104,8 +106,9 @@ class LagBasis:
         return not self.chained.any()
 
     def matrix(self) -> np.ndarray:
-        """R, shape (m, m): the roots on the diagonal, ``c_l`` above chained ones."""
-        return np.diag(self.roots) + np.diag(self.c, 1)
+        """R, shape (m, m): the roots on the diagonal, ``c_l`` above chained ones
+        (:func:`msopt.approximation.lag_matrix`)."""
+        return lag_matrix(self.roots, self.chained)
 
     def values(self, s) -> np.ndarray:
         """``B_f(s)`` of every lag function f, shape (n, n_f).
