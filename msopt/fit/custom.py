@@ -83,14 +83,14 @@ class SymbolicApproximation:
             raise ValueError(f"chained must have m - 1 = {m - 1} entries, got "
                              f"{self.chained.size}")
 
-    def _functions(self):
-        """The lag functions of a chained R: their (p, q) and, per function, the root
-        indices and the product of the ``c_l`` (as expressions of R)."""
+    def _functions(self, R):
+        """The lag functions of a chained R: their (p, q) and, per function, the product
+        of the ``c_l`` (expressions of the roots ``R``)."""
         import casadi as ca
 
         m = int(self.D.shape[1])
         chain = np.concatenate([[0], np.cumsum(~self.chained)]).astype(int)
-        c = [ca.sqrt(self.R[lv] * self.R[lv + 1]) if self.chained[lv] else None
+        c = [ca.sqrt(R[lv] * R[lv + 1]) if self.chained[lv] else None
              for lv in range(m - 1)]
         out = []
         for p in range(m):
@@ -103,15 +103,37 @@ class SymbolicApproximation:
                 out.append((p, q, num))
         return out
 
-    def _lag_products(self, coef):
-        """``sum_f coef_f D[:, p_f] E[q_f, :]`` for per-function coefficients."""
+    def _chained_values(self, k: float | None):
+        """``Re, Im B(ik)`` (or, for ``k = None``, the slope ``B'(0)`` and zeros): the
+        (m, m) matrices, upper triangular within each chain, of the lag functions of a
+        chained R, from one call of a scalar CasADi function of the roots (its
+        derivatives stay cheap inside a matrix graph)."""
         import casadi as ca
 
-        fs = self._functions()
-        Dp = ca.horzcat(*[self.D[:, p] for p, _, _ in fs])
-        Eq = ca.vertcat(*[self.E[q, :] for _, q, _ in fs])
-        n_r = self.D.shape[0]
-        return ca.mtimes(Dp * ca.repmat(ca.horzcat(*coef), n_r, 1), Eq)
+        m = int(self.D.shape[1])
+        r = ca.SX.sym("r", m)
+        Bre, Bim = ca.SX(m, m), ca.SX(m, m)
+        for p, q, num in self._functions(r):
+            if k is None:  # slope at s = 0: prod c / prod (-r)
+                den = 1.0
+                for lv in range(p, q + 1):
+                    den = den * (-r[lv])
+                Bre[p, q] = num / den
+                continue
+            a, b = 0.0, k * num  # s * prod c at s = ik, then one 1 / (ik - r_l) at a time
+            for lv in range(p, q + 1):
+                den = k**2 + r[lv] ** 2
+                fr, fi = -r[lv] / den, -k / den
+                a, b = a * fr - b * fi, a * fi + b * fr
+            Bre[p, q], Bim[p, q] = a, b
+        f = ca.Function("lag_functions", [r], [Bre, Bim])
+        return f(self.R)
+
+    def _lag_products(self, B):
+        """``D B E`` for the (m, m) matrix ``B`` of lag-function values."""
+        import casadi as ca
+
+        return ca.mtimes(ca.mtimes(self.D, B), self.E)
 
     def Q(self, k: float):
         """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20; with chained roots the lag
@@ -133,17 +155,7 @@ class SymbolicApproximation:
         poly_re = self.A0 - k**2 * self.A2
         poly_im = k * self.A1
         if self.chained.any():
-            cre, cim = [], []
-            for p, q, num in self._functions():
-                # s prod c / prod (s - r_l) at s = ik, one factor at a time
-                a, b = 0.0, k * num  # s * num = i k num
-                for lv in range(p, q + 1):
-                    r = self.R[lv]
-                    den = k**2 + r**2
-                    fr, fi = -r / den, -k / den  # 1 / (ik - r)
-                    a, b = a * fr - b * fi, a * fi + b * fr
-                cre.append(a)
-                cim.append(b)
+            cre, cim = self._chained_values(k)
             return (poly_re + self._lag_products(cre), poly_im + self._lag_products(cim))
         den = k**2 + self.R**2
         cf = (k**2 / den).T
@@ -158,13 +170,7 @@ class SymbolicApproximation:
         import casadi as ca
 
         if self.chained.any():
-            coef = []
-            for p, q, num in self._functions():
-                den = 1.0
-                for lv in range(p, q + 1):
-                    den = den * (-self.R[lv])
-                coef.append(num / den)
-            return self.A1 + self._lag_products(coef)
+            return self.A1 + self._lag_products(self._chained_values(None)[0])
         n_r = self.D.shape[0]
         return self.A1 - ca.mtimes(self.D * ca.repmat((1.0 / self.R).T, n_r, 1), self.E)
 

@@ -294,22 +294,24 @@ class _Builder:
         from .lags import commutant_basis
 
         ca, ap, m = self.ca, self.ap, self.m
+        n_r, n_c = self.n_r, self.n_c
+        # one scalar function of D, E and R, called on the variables
+        D, E, R = ca.SX.sym("D", n_r, m), ca.SX.sym("E", m, n_c), ca.SX.sym("R", m)
         chain = np.concatenate([[0], np.cumsum(~self.chained)])
         rows = []
         for c in np.unique(chain):
             idx = [int(i) for i in np.flatnonzero(chain == c)]
-            r = [ap.R[i] for i in idx]
+            r = [R[i] for i in idx]
             cc = [ca.sqrt(r[a] * r[a + 1]) for a in range(len(idx) - 1)]
             G = commutant_basis(r, cc)
-            M = {(a, b): ca.dot(ap.E[idx[a], :], ap.E[idx[b], :])
-                 - ca.dot(ap.D[:, idx[a]], ap.D[:, idx[b]])
+            M = {(a, b): ca.dot(E[idx[a], :], E[idx[b], :]) - ca.dot(D[:, idx[a]], D[:, idx[b]])
                  for a in range(len(idx)) for b in range(a, len(idx))}
             for Gk in G:
                 rows.append(sum((Gk[a][b] * M[a, b] for a, b in M
                                  if not (isinstance(Gk[a][b], float) and Gk[a][b] == 0.0)),
-                                self.sym(0.0)))
-        assert len(rows) == m
-        return ca.vertcat(*rows)
+                                ca.SX(0.0)))
+        f = ca.Function("chain_gauge", [D, E, R], [ca.vertcat(*rows)])
+        return f(ap.D, ap.E, ap.R)
 
     def _extra_rows(self, extras, parts, blocks, scales) -> None:
         """Append the blocks of the extra constraints (rows scaled by ``max(1, max |Q|)``);
@@ -687,11 +689,16 @@ def _start_roots(data, table, m, lo, hi, gap, rng):
     )
 
 
-def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -> list[str]:
+def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6,
+                  chained=None) -> list[str]:
     """For each free root (sorted nearest zero first), the constraints it sits on:
     ``"free"``, or any of ``"upper bound"`` (``r = hi``, nearest zero allowed),
     ``"lower bound"`` (``r = lo``), ``"gap to previous"``, ``"gap to next"`` (the
-    minimum relative gap to the neighbour), joined by ``" + "``; ``rtol`` relative.
+    minimum relative gap to the neighbour), and for chained neighbours
+    (:class:`~msopt.fit.lags.LagBasis`, no gap between them) ``"coalesced with
+    previous"`` / ``"coalesced with next"`` where they are equal, ``"chained to
+    previous"`` / ``"chained to next"`` where they are not; joined by ``" + "``;
+    ``rtol`` relative.
 
     Parameters
     ----------
@@ -700,17 +707,36 @@ def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -
     lo, hi : float
         Bounds of the free roots, ``lo <= r_p <= hi < 0``.
     gap : float
-        Minimum relative separation of neighbouring roots,
+        Minimum relative separation of neighbouring roots not chained,
         ``r_{p+1} <= (1 + gap) r_p`` (``NLPSettings.min_gap``).
     rtol : float
-        Relative tolerance within which a root counts as on a bound or a gap.
+        Relative tolerance within which a root counts as on a bound, a gap or equal to
+        its chained neighbour.
+    chained : array_like of bool, shape (m - 1,), optional
+        Chained neighbours (``FitResult.chained``). Default none.
 
     Returns
     -------
     list of str, length m
-        One entry per root, e.g. ``"free"`` or ``"upper bound + gap to next"``.
+        One entry per root, e.g. ``"free"``, ``"upper bound + gap to next"`` or
+        ``"lower bound + coalesced with previous"``.
     """
     r = np.asarray(roots, dtype=float)
+    ch = np.zeros(max(r.size - 1, 0), dtype=bool) if chained is None else \
+        np.asarray(chained, dtype=bool).ravel()
+    if ch.size != max(r.size - 1, 0):
+        raise ValueError(f"root_activity: chained must have {r.size - 1} entries, got "
+                         f"{ch.size}")
+
+    def pair(lv: int, side: str) -> str | None:
+        a, b = r[lv], r[lv + 1]
+        if ch[lv]:
+            word = "coalesced with" if abs(b - a) <= rtol * abs(b) else "chained to"
+            return f"{word} {side}"
+        if abs(b - (1 + gap) * a) <= rtol * abs(b):
+            return f"gap to {side}"
+        return None
+
     out = []
     for p, x in enumerate(r):
         on = []
@@ -718,11 +744,11 @@ def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -
             on.append("upper bound")
         if abs(x - lo) <= rtol * abs(lo):
             on.append("lower bound")
-        if p > 0 and abs(x - (1 + gap) * r[p - 1]) <= rtol * abs(x):
-            on.append("gap to previous")
-        if p < r.size - 1 and abs(r[p + 1] - (1 + gap) * x) <= rtol * abs(r[p + 1]):
-            on.append("gap to next")
-        out.append(" + ".join(on) or "free")
+        if p > 0:
+            on.append(pair(p - 1, "previous"))
+        if p < r.size - 1:
+            on.append(pair(p, "next"))
+        out.append(" + ".join(x for x in on if x) or "free")
     return out
 
 
@@ -1047,34 +1073,52 @@ def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots
                  warm_start, phase=None) -> tuple[StartRecord, _Candidate]:
     """One start: its warm start, refined by variable projection (continued into the
     linear extra constraints), then Ipopt from there; its record and its candidate;
-    ``phase(name)`` as each begins."""
+    ``phase(name)`` as each begins. Where the projection ends with chained roots, Ipopt
+    runs in their basis first; if it cannot confirm that point, on the projection's
+    diagonal point as well (the first point Ipopt confirms is kept, else the better)."""
     phase = phase or (lambda name: None)
     ts = time.perf_counter()
     p, settings = problem, problem.settings
-    feas_tol = p.feas_tol
     phase("warm start")
     ws = _warm_start_of(p, roots, warm_start)
-    at_optimum = False
+    none = np.zeros(max(p.m - 1, 0), dtype=bool)
+    points = [(ws, False, none)]
     if settings.varpro_max_iter:
         phase("projection")
-        ws, at_optimum, chained = _projected(p.data, p.table, p.W, ws,
-                                             settings.varpro_max_iter, p.root_box, linear)
+        points = _projected(p.data, p.table, p.W, ws, settings.varpro_max_iter, p.root_box,
+                            linear)
+    best = None
+    for point, at_optimum, chained in points:
         # a Custom constraint is not in the projection: its point is no optimum
         at_optimum = at_optimum and not builder.custom
-        if chained.any():  # Ipopt in the basis of the chains the projection ended in
-            builder = builder.with_chains(chained)
+        # Ipopt in the basis of the chains the projection ended in
+        nlp = builder.with_chains(chained)
+        phase("Ipopt")
+        rec, cand = _certify(p, nlp, point, at_optimum, index, roots, ts)
+        if nlp.chained.any():
+            log.info("start %d: Ipopt in the chained basis %s: %s, eps %.6g", index,
+                     nlp.chained.astype(int).tolist(), rec.status, cand.eps_total)
+        if best is None or (cand.converged and not best[1].converged) or (
+                cand.converged == best[1].converged and _better(cand, best[1])):
+            best = (rec, cand)
+        if cand.converged:
+            break
+    return best
+
+
+def _certify(p: _Problem, builder: _Builder, ws, at_optimum: bool, index: int, roots,
+             ts: float) -> tuple[StartRecord, _Candidate]:
+    """Ipopt from the start's point ``ws``: the start's record and its candidate (Ipopt's
+    point, polished, or the point itself where that is feasible and better)."""
+    feas_tol = p.feas_tol
     x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
     ws_viol, ws_extra_v = builder.violations(x0)
     ws_feasible = ws_viol <= feas_tol
-    phase("Ipopt")
     x, stats = _ipopt(builder, x0, max(ws.eps_total**2, p.scale_floor), at_optimum)
     viol, extra_v = builder.violations(x)
     eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
     if not p.extra:
         x, eps, viol = _polished(p, builder, x, eps, viol, feas_tol)
-    if builder.chained.any():
-        log.info("start %d: Ipopt in the chained basis %s: %s, eps %.6g", index,
-                 builder.chained.astype(int).tolist(), stats.get("return_status"), eps)
     status = str(stats.get("return_status", "unknown"))
     ok = bool(stats.get("success", False))
     # Ipopt started at an optimum (the projected warm start often is one) may end a
@@ -1215,7 +1259,8 @@ def _result(problem: _Problem, builder: _Builder, best: _Candidate, records, msg
         status=best.status, solver_status=best.status, ipopt=ipopt, starts=records,
         extra_violations=best.extra_violations, warm_start_eps=float(best.warm_start_eps),
         free_roots=bool(free), best_start=int(best.start),
-        root_activity=root_activity(R, p.lo, p.hi, gap) if free else [],
+        root_activity=root_activity(R, p.lo, p.hi, gap, chained=chained) if free else [],
+        chained=chained,
         root_bounds=(p.lo, p.hi) if free else None,
         min_gap=float(gap) if free else None,
     )
@@ -1242,13 +1287,14 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=None):
     without them then one ALS cycle (which never raises eps_t); the ALS result where the
     projection does not improve on it or cannot start. Also whether the projection
     stopped before its step cap (the start is then an optimum of the same problem, and
-    Ipopt is started as from one) and the chained neighbours of the point's roots."""
+    Ipopt is started as from one) and the chained neighbours of the point's roots: a
+    list of such ``(point, stopped, chained)``, the preferred first."""
     none = np.zeros(max(ws.R.size - 1, 0), dtype=bool)
     if linear is not None:
-        return (*_projected_constrained(data, table, W, ws, max_iter, free, linear), none)
+        return [(*_projected_constrained(data, table, W, ws, max_iter, free, linear), none)]
     if free is not None:
         return _free_projection(data, table, W, ws, max_iter, free)
-    return (*_projected_diagonal(data, table, W, ws, max_iter, None), none)
+    return [(*_projected_diagonal(data, table, W, ws, max_iter, None), none)]
 
 
 def _projected_diagonal(data, table, W, ws, max_iter, free=None):
@@ -1277,6 +1323,26 @@ def _projected_diagonal(data, table, W, ws, max_iter, free=None):
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
+# chains of at most this many roots: each run of roots left on the gap is cut into
+# chains this long (a chain of n roots has n (n + 1) / 2 lag functions, and so costs the
+# projection that much; longer chains reached no lower eps_t on the bundled tables)
+CHAIN_MAX = 4
+# fixed-root projection steps that fit E to the merged chains before the roots are free
+CHAIN_START_STEPS = 100
+
+
+def _runs(pairs: np.ndarray, longest: int) -> np.ndarray:
+    """``pairs`` (neighbours to chain) with each run of consecutive ones cut into chains
+    of at most ``longest`` roots, from the root nearest zero."""
+    out = np.asarray(pairs, dtype=bool).copy()
+    n = 1
+    for lv in range(out.size):
+        n = n + 1 if out[lv] else 1
+        if n > longest:
+            out[lv], n = False, 1
+    return out
+
+
 def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
     """Neighbours ``l, l + 1`` of sorted roots that sit on the minimum relative gap."""
     R = np.asarray(R, dtype=float)
@@ -1284,42 +1350,46 @@ def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
 
 
 def _free_projection(data, table, W, ws, max_iter, free):
-    """The free-root projection: with a diagonal R at the minimum gap (a safeguard),
-    then, where roots end on that gap, those neighbours chained
-    (:class:`~msopt.fit.lags.LagBasis`, the same approximation) and the projection
-    continued with them free to meet. Returns the point, whether the last projection
-    stopped before its cap, and the chains."""
-    import os
+    """The free-root projection: with a diagonal R at the minimum gap (a safeguard);
+    where roots end on that gap, each run of them merged into one Jordan block (chained
+    roots at the run's geometric mean, :class:`~msopt.fit.lags.LagBasis`), E fitted
+    there at fixed roots and the projection continued with the chained roots free to
+    part again or stay together (no gap between them). The chained point is kept where
+    it lowers eps_t. Returns the points (the chained one first, then the diagonal one),
+    each with whether its projection stopped before its cap and its chains."""
     lo, hi, gap = free
     pt, stopped = _projected_diagonal(data, table, W, ws, max_iter, free)
     m = pt.R.size
-    ch = _at_gap(pt.R, gap) if m > 1 else np.zeros(0, dtype=bool)
-    chain_iter = int(os.environ.get("MSOPT_CHAIN_ITER", "0"))
-    if not ch.any() or os.environ.get("MSOPT_NOCHAIN"):
-        return pt, stopped, np.zeros(max(m - 1, 0), dtype=bool)
+    none = np.zeros(max(m - 1, 0), dtype=bool)
+    ch = _runs(_at_gap(pt.R, gap), CHAIN_MAX) if m > 1 else none
+    diagonal = [(pt, stopped, none)]
+    if not ch.any():
+        return diagonal
     basis, D, E = LagBasis(pt.R), pt.D, pt.E
-    for lv in np.flatnonzero(ch):
+    for lv in np.flatnonzero(ch):  # the same approximation with the runs chained
         basis, T = basis.with_chain(int(lv))
         E, D = T @ E, np.linalg.solve(T.T, D.T).T
     D, E = balance(basis, D, E)
-    R = pt.R
-    if chain_iter:
-        try:
-            D2, E2, R2, eps2, steps2, ch2 = refine_lags_and_roots(
-                data, table, W, R, E, bounds=(lo, hi), gap=gap, max_iter=chain_iter,
-                chained=basis.chained)
-        except ValueError as exc:
-            log.info("chained projection cannot start (%s)", exc)
-        else:
-            log.info("chained projection: %d steps, eps %.6g -> %.6g", steps2,
-                     pt.eps_total, eps2)
-            if eps2 <= pt.eps_total:
-                basis = LagBasis(R2, ch2)
-                D, E = balance(basis, D2, E2)
-                R = R2
-                stopped = steps2 < chain_iter
+    R = pt.R.copy()
+    for c in np.unique(basis.chain):  # each run merged at its geometric mean
+        idx = np.flatnonzero(basis.chain == c)
+        R[idx] = -np.exp(np.mean(np.log(-pt.R[idx])))
+    try:
+        _, E, _, _, _, _ = refine_lags(build_term_system(data, table, W, LagBasis(R, ch)), E,
+                                       max_iter=min(max_iter, CHAIN_START_STEPS))
+        D, E, R, eps, steps, ch = refine_lags_and_roots(
+            data, table, W, R, E, bounds=(lo, hi), gap=gap, max_iter=max_iter, chained=ch)
+    except ValueError as exc:
+        log.info("chained projection cannot start (%s)", exc)
+        return diagonal
+    log.info("chained projection: %d steps, eps %.6g -> %.6g", steps, pt.eps_total, eps)
+    if not eps < pt.eps_total:
+        return diagonal
+    basis = LagBasis(R, ch)
+    D, E = balance(basis, D, E)
     A0, A1, A2, eps = projected_coefficients(data, table, W, basis, D, E)
-    return _Point(D, E, R, A0, A1, A2, eps), stopped, basis.chained.copy()
+    return [(_Point(D, E, R, A0, A1, A2, eps), steps < max_iter, ch.copy()),
+            *diagonal]
 
 
 def _projected_constrained(data, table, W, ws, max_iter, free, rc):
