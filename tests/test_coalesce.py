@@ -3,16 +3,18 @@ out from the resolvent of the bidiagonal R, independently of the lag-function co
 balanced gauge of a chain (an invariant: the approximation unchanged, the matrices of the
 gauge commuting with R), and a free fit whose roots meet reporting it."""
 
-import warnings
 from dataclasses import replace
+
+import warnings
 
 import numpy as np
 
 import problems
-from msopt.fit import NLPSettings, fit_nlp, root_activity
+from msopt.fit import NLPSettings, fit_als, fit_nlp, root_activity
 from msopt.fit._common import prepare
 from msopt.fit.lags import LagBasis, balance, commutant_basis, gauge_conditions
 from msopt.fit.nlp import _Builder, default_root_bounds
+from msopt.fit.varpro import refine_lags_and_roots
 
 R6 = np.array([-0.1, -0.3, -0.35, -0.35, -1.2, -2.0])  # a Jordan pair inside a chain
 CH6 = np.array([False, True, True, False, True])
@@ -89,3 +91,30 @@ def test_root_activity_names_chains():
     act = root_activity(r, -1.35, -0.01, 0.35, chained=[False, True, True, False])
     assert act == ["free", "coalesced with next", "coalesced with previous + chained to next",
                    "chained to previous + gap to next", "lower bound + gap to previous"]
+
+
+def test_free_fit_whose_roots_meet_reports_the_jordan_block():
+    """HA145B, m = 4: three roots left on the minimum gap at the diagonal optimum merge
+    into one chain and meet on the lower bound -2 k_max; Ipopt confirms the point in the
+    chained basis. Its eps_t is that of the bidiagonal resolvent written out here, and
+    below the diagonal optimum at the gap (the projection run directly)."""
+    p = problems.load("ha145b")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        r = fit_nlp(p.aero, lags=4, constraints=p.constraints, free_roots=True)
+    assert r.success and r.solver_status == "Solve_Succeeded"
+    lo = -2.0 * p.aero.k[-1]
+    np.testing.assert_array_equal(r.chained, [False, True, True])
+    assert np.allclose(r.R[1:], lo, rtol=1e-9, atol=0)
+    assert r.root_activity[1:] == ["lower bound + coalesced with next",
+                                   "lower bound + coalesced with previous + coalesced with next",
+                                   "lower bound + coalesced with previous"]
+    assert r.min_gap == 0.35
+    table, W, _ = prepare(p.aero, p.constraints, "normalized")
+    f = _weighted_error(p.aero, W, r.A0, r.A1, r.A2, r.D, r.E, _bidiagonal(r.R, r.chained))
+    assert abs(np.sqrt(f) - r.eps_total) <= 1e-9 * r.eps_total
+    ws = fit_als(p.aero, roots=r.starts[0].initial_roots, constraints=table, weighting=W,
+                 max_cycles=300, rtol=1e-10)
+    diag = refine_lags_and_roots(p.aero, table, W, ws.R, ws.E, bounds=(lo, r.root_bounds[1]),
+                                 gap=0.35, max_iter=1000)
+    assert r.eps_total < 0.999 * diag.eps

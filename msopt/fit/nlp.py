@@ -46,7 +46,6 @@ from ..constraints import ConstraintTable
 from ._common import default_roots, pick_roots, prepare, single_threaded
 from ._rowcon import RowConstraints
 from ._terms import build_term_system, coefficient_basis, lag_basis, lag_basis_derivative
-from .lags import LagBasis, balance
 from .als import _rebalance, fit_als
 from .custom import (
     Custom,
@@ -55,6 +54,7 @@ from .custom import (
     SymbolicApproximation,
     linear_rows_of,
 )
+from .lags import LagBasis, balance
 from .linear import LinearRows
 from .settings import NLPSettings
 from .varpro import projected_coefficients, refine_lags, refine_lags_and_roots
@@ -1329,6 +1329,8 @@ def _projected_diagonal(data, table, W, ws, max_iter, free=None):
 CHAIN_MAX = 4
 # fixed-root projection steps that fit E to the merged chains before the roots are free
 CHAIN_START_STEPS = 100
+# cap on the chained projection's steps (the bundled tables' converge in 40-210)
+CHAIN_STEPS = 300
 
 
 def _runs(pairs: np.ndarray, longest: int) -> np.ndarray:
@@ -1377,18 +1379,21 @@ def _free_projection(data, table, W, ws, max_iter, free):
     try:
         _, E, _, _, _, _ = refine_lags(build_term_system(data, table, W, LagBasis(R, ch)), E,
                                        max_iter=min(max_iter, CHAIN_START_STEPS))
+        cap = min(max_iter, CHAIN_STEPS)
         D, E, R, eps, steps, ch = refine_lags_and_roots(
-            data, table, W, R, E, bounds=(lo, hi), gap=gap, max_iter=max_iter, chained=ch)
+            data, table, W, R, E, bounds=(lo, hi), gap=gap, max_iter=cap, chained=ch)
     except ValueError as exc:
         log.info("chained projection cannot start (%s)", exc)
         return diagonal
     log.info("chained projection: %d steps, eps %.6g -> %.6g", steps, pt.eps_total, eps)
-    if not eps < pt.eps_total:
+    if not eps < pt.eps_total or steps >= cap:
+        # no lower or not at an optimum: Ipopt, which crawls in the chained basis where
+        # roots are about to meet, is left the diagonal point to confirm
         return diagonal
     basis = LagBasis(R, ch)
     D, E = balance(basis, D, E)
     A0, A1, A2, eps = projected_coefficients(data, table, W, basis, D, E)
-    return [(_Point(D, E, R, A0, A1, A2, eps), steps < max_iter, ch.copy()),
+    return [(_Point(D, E, R, A0, A1, A2, eps), True, ch.copy()),
             *diagonal]
 
 
