@@ -85,12 +85,14 @@ def test_free_roots_ha145b_beat_fixed_by_a_quarter():
           f"{res.ipopt['iterations']} Ipopt iterations, {res.time_s:.2f} s")
     assert res.solver_status == "Solve_Succeeded" and res.success
     assert res.eps_total <= 0.75 * HA145B_M6_FIXED
-    assert np.all(res.roots < 0) and np.all(np.diff(res.roots) < 0)
+    assert np.all(res.roots < 0) and np.all(np.diff(res.roots) <= 0)
     lo, hi = -2.0, -1e-5  # default bounds: [-2 k_max, -0.01 k_min]
     assert res.roots.min() >= lo - 1e-8 and res.roots.max() <= hi
-    # the default gap with the projection, 0.35, held to round-off
+    # the default gap with the projection, 0.35, held to round-off between roots not
+    # chained; chained ones (which may meet) only in order
     assert res.min_gap == 0.35
-    assert np.all(res.roots[1:] <= 1.35 * res.roots[:-1] * (1 - 1e-12))
+    ratio = np.where(res.chained, 1.0, 1.35 * (1 - 1e-12))
+    assert np.all(res.roots[1:] <= ratio * res.roots[:-1])
 
 
 def test_typical_section_two_free_roots_and_theodorsen_beats_jones():
@@ -484,7 +486,8 @@ def test_ipopt_confirms_a_projected_optimum_with_close_roots():
 def test_default_gap_is_closer_where_the_projection_runs(tmp_path):
     """min_gap None: 0.35 with the variable projection (with or without extra
     constraints, which it meets), 0.5 for Ipopt from ALS alone (varpro_max_iter = 0); a
-    given gap is used as is; the result records the gap and the roots keep it."""
+    given gap is used as is; the result records the gap and the roots keep it (between
+    roots not chained: chained ones may meet)."""
     p = problems.load("ha145b")
     kw = dict(lags=4, constraints=p.constraints, free_roots=True)
     cases = [(NLPSettings(), (), 0.35), (NLPSettings(varpro_max_iter=0), (), 0.5),
@@ -493,7 +496,8 @@ def test_default_gap_is_closer_where_the_projection_runs(tmp_path):
     for settings, extra, gap in cases:
         res = fit_nlp(p.aero, settings=settings, extra=extra, **kw)
         assert res.min_gap == gap
-        assert np.all(res.roots[1:] <= (1 + gap) * res.roots[:-1] * (1 - 1e-12))
+        ratio = np.where(res.chained, 1.0, (1 + gap) * (1 - 1e-12))
+        assert np.all(res.roots[1:] <= ratio * res.roots[:-1])
     assert fit_nlp(p.aero, lags=4, constraints=p.constraints).get("min_gap") is None
     res.save(tmp_path / "fit.npz")  # the gap is kept by save / load
     assert FitResult.load(tmp_path / "fit.npz").min_gap == 0.8

@@ -595,38 +595,42 @@ def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, basis):
     D, rd, M4 = sol.x, sol.rd, sol.M
     pf, qf = basis.pf, basis.qf
     Sq = _onehot(qf, m)
-    # U_E[g, j, :, q] = d(M x)/dE_qj (block j), U_u[g, j, :, l] = d(M x)/du_l
+    # U_E[g, j, :, q] = d(M x)/dE_qj (block j), U_u[g, j, :, l] = d(M x)/du_l; the
+    # sums over functions and rows as matrix products (BLAS)
     if basis.diagonal:
         UE = Psi * D[:, None, None, :]
     else:
-        UE = np.einsum("gjlf,gf,fq->gjlq", Psi, D[:, pf], Sq)
+        UE = (Psi * D[:, pf][:, None, None, :]) @ Sq
     UtU = np.zeros((n, n))
     jj = np.arange(n_c)
     ee = np.zeros((m, n_c, m, n_c))
-    ee[:, jj, :, jj] = np.einsum("gjlq,gjlr->jqr", UE, UE)
+    A = UE.transpose(1, 0, 2, 3).reshape(n_c, g * L, m)  # per j: rows (g, l)
+    ee[:, jj, :, jj] = A.transpose(0, 2, 1) @ A
     UtU[:n_e, :n_e] = ee.reshape(n_e, n_e)
     P = np.zeros((g, m, n))
-    P[:, :, :n_e] = np.einsum("gjlp,gjlq->gpqj", M4, UE).reshape(g, m, n_e)
+    P[:, :, :n_e] = (M4.transpose(0, 1, 3, 2) @ UE).transpose(0, 2, 3, 1).reshape(g, m, n_e)
     S = np.zeros((g, m, n))
-    Pr = np.einsum("gjlf,gjl->gfj", Psi, rd)
+    Pr = (Psi.transpose(0, 1, 3, 2) @ rd[..., None])[..., 0].transpose(0, 2, 1)  # (g, f, j)
     S[:, pf[:, None], qf[:, None] * n_c + jj[None, :]] = Pr
     Utr = np.zeros(n)
-    Utr[:n_e] = np.einsum("gjlq,gjl->qj", UE, rd).ravel()
+    Utr[:n_e] = (UE.transpose(0, 1, 3, 2) @ rd[..., None])[..., 0].sum(axis=0).T.ravel()
     if n_u:
         df, dl = basis.dep_f, basis.dep_l
         vdep = D[:, pf[df]][:, None, :] * E[qf[df]].T[None, :, :]  # (g, n_c, n_dep)
         if basis.diagonal:
             Uu = T * vdep[:, :, None, :]
         else:
-            Uu = np.einsum("gjld,gjd,dq->gjlq", T, vdep, _onehot(dl, m))
-        Eu = np.einsum("gjlq,gjlr->qjr", UE, Uu).reshape(n_e, m)
+            Uu = (T * vdep[:, :, None, :]) @ _onehot(dl, m)
+        B = Uu.transpose(1, 0, 2, 3).reshape(n_c, g * L, m)
+        Eu = (A.transpose(0, 2, 1) @ B).transpose(1, 0, 2).reshape(n_e, m)
         UtU[:n_e, n_e:] = Eu
         UtU[n_e:, :n_e] = Eu.T
-        UtU[n_e:, n_e:] = np.einsum("gjlq,gjlr->qr", Uu, Uu)
-        P[:, :, n_e:] = np.einsum("gjlp,gjlq->gpq", M4, Uu)
-        val = np.einsum("gjld,gjl,dj->gd", T, rd, E[qf[df]])
+        Uf = Uu.reshape(-1, m)
+        UtU[n_e:, n_e:] = Uf.T @ Uf
+        P[:, :, n_e:] = M4.reshape(g, n_c * L, m).transpose(0, 2, 1) @ Uu.reshape(g, -1, m)
+        val = np.einsum("gjd,dj->gd", np.einsum("gjld,gjl->gjd", T, rd), E[qf[df]])
         np.add.at(S, (slice(None), pf[df], n_e + dl), val)
-        Utr[n_e:] = np.einsum("gjlq,gjl->q", Uu, rd)
+        Utr[n_e:] = Uf.T @ rd.reshape(-1)
     if gs.Ws.shape[1]:
         Us, Ss = _extra_rows(gs.Ws, gs.dWs if n_u else None, sol.rs, E, D, basis, n_e, n)
         Uf = Us.reshape(-1, n)
