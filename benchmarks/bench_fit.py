@@ -19,8 +19,14 @@
     free fit of the same m, the same run: HA145B m = 6, fighter m = 12, transport m = 8
     and 12 (targets: time ratio <= 2, eps_t ratio <= 1.15); the preserving fit's model
     stable at the first speed and its state-space flutter against p-k.
+(h) free roots that coalesce: HA145B m = 4, 6, 8, fighter m = 8, 12, transport m = 8, 12
+    with the defaults (the diagonal projection at min_gap, its runs of roots on the gap
+    chained and continued, Ipopt in the chained basis): eps_t, status, the roots on a gap
+    constraint and the coalesced or chained ones, time; targets HA145B m = 8
+    eps_t <= 0.0581 and fighter m = 12 eps_t <= 0.0140, both Solve_Succeeded with fewer
+    than half of the roots on a gap constraint.
 
-Run: ``python benchmarks/bench_fit.py [a|b|c|d|e|f|g ...]`` (all by default).
+Run: ``python benchmarks/bench_fit.py [a|b|c|d|e|f|g|h ...]`` (all by default).
 """
 
 from __future__ import annotations
@@ -247,12 +253,39 @@ def bench_g():
               f"{'yes' if not ss.unstable_at_start else 'no':>6} {e.speed_pct:+9.1e}")
 
 
+def bench_h():
+    import problems
+    from msopt.fit import fit_nlp
+
+    print("(h) free roots with the defaults: chains where the roots meet")
+    print(f"{'problem':>10} {'m':>3} {'eps_t':>9} {'status':>28} {'on gap':>6} "
+          f"{'chained':>7} {'wall s':>7}  roots")
+    targets = {("ha145b", 8): 0.0581, ("fighter", 12): 0.0140}
+    for name, ms in (("ha145b", (4, 6, 8)), ("fighter", (8, 12)), ("transport", (8, 12))):
+        p = problems.load(name)
+        for m in ms:
+            t = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                r = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True)
+            dt = time.perf_counter() - t
+            on_gap = sum("gap to" in a for a in r.root_activity)
+            linked = sum(("coalesced" in a or "chained" in a) for a in r.root_activity)
+            print(f"{name:>10} {m:3d} {r.eps_total:9.5f} {r.solver_status:>28} {on_gap:6d} "
+                  f"{linked:7d} {dt:7.2f}  {np.round(r.R, 4).tolist()}")
+            if (name, m) in targets:
+                ok = (r.eps_total <= targets[name, m] and r.solver_status == "Solve_Succeeded"
+                      and 2 * on_gap < m)
+                print(f"{'':>10} target eps_t <= {targets[name, m]}, Solve_Succeeded, fewer "
+                      f"than half on a gap: {'met' if ok else 'NOT met'}")
+
+
 if __name__ == "__main__":
     if len(sys.argv) > 2 and sys.argv[1] == "_c":
         _one_c(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 0)
         sys.exit(0)
-    which = sys.argv[1:] or ["a", "b", "c", "d", "e", "f", "g"]
+    which = sys.argv[1:] or ["a", "b", "c", "d", "e", "f", "g", "h"]
     for w in which:
         {"a": bench_a, "b": bench_b, "c": bench_c, "d": bench_d, "e": bench_e,
-         "f": bench_f, "g": bench_g}[w]()
+         "f": bench_f, "g": bench_g, "h": bench_h}[w]()
         print()

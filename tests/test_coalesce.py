@@ -3,9 +3,8 @@ out from the resolvent of the bidiagonal R, independently of the lag-function co
 balanced gauge of a chain (an invariant: the approximation unchanged, the matrices of the
 gauge commuting with R), and a free fit whose roots meet reporting it."""
 
-from dataclasses import replace
-
 import warnings
+from dataclasses import replace
 
 import numpy as np
 

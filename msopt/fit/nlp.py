@@ -1323,26 +1323,10 @@ def _projected_diagonal(data, table, W, ws, max_iter, free=None):
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
-# chains of at most this many roots: each run of roots left on the gap is cut into
-# chains this long (a chain of n roots has n (n + 1) / 2 lag functions, and so costs the
-# projection that much; longer chains reached no lower eps_t on the bundled tables)
-CHAIN_MAX = 4
 # fixed-root projection steps that fit E to the merged chains before the roots are free
 CHAIN_START_STEPS = 100
-# cap on the chained projection's steps (the bundled tables' converge in 40-210)
+# cap on the chained projection's steps
 CHAIN_STEPS = 300
-
-
-def _runs(pairs: np.ndarray, longest: int) -> np.ndarray:
-    """``pairs`` (neighbours to chain) with each run of consecutive ones cut into chains
-    of at most ``longest`` roots, from the root nearest zero."""
-    out = np.asarray(pairs, dtype=bool).copy()
-    n = 1
-    for lv in range(out.size):
-        n = n + 1 if out[lv] else 1
-        if n > longest:
-            out[lv], n = False, 1
-    return out
 
 
 def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
@@ -1363,7 +1347,7 @@ def _free_projection(data, table, W, ws, max_iter, free):
     pt, stopped = _projected_diagonal(data, table, W, ws, max_iter, free)
     m = pt.R.size
     none = np.zeros(max(m - 1, 0), dtype=bool)
-    ch = _runs(_at_gap(pt.R, gap), CHAIN_MAX) if m > 1 else none
+    ch = _at_gap(pt.R, gap) if m > 1 else none
     diagonal = [(pt, stopped, none)]
     if not ch.any():
         return diagonal
@@ -1386,13 +1370,13 @@ def _free_projection(data, table, W, ws, max_iter, free):
         log.info("chained projection cannot start (%s)", exc)
         return diagonal
     log.info("chained projection: %d steps, eps %.6g -> %.6g", steps, pt.eps_total, eps)
-    if not eps < pt.eps_total or steps >= cap:
-        # no lower or not at an optimum: Ipopt, which crawls in the chained basis where
-        # roots are about to meet, is left the diagonal point to confirm
+    if not eps < pt.eps_total:
         return diagonal
     basis = LagBasis(R, ch)
     D, E = balance(basis, D, E)
     A0, A1, A2, eps = projected_coefficients(data, table, W, basis, D, E)
+    # at the cap too Ipopt starts there as from an optimum (its iterations capped): it
+    # confirms the point or the diagonal one is certified instead
     return [(_Point(D, E, R, A0, A1, A2, eps), True, ch.copy()),
             *diagonal]
 
