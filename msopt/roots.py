@@ -197,7 +197,8 @@ def _sensitivity(res) -> tuple:
     from .fit.varpro import root_sensitivity
 
     return tuple(float(x) for x in root_sensitivity(res.data, res.constraints, res.weights,
-                                                    res.roots, res.E))
+                                                    res.roots, res.E,
+                                                    chained=res.get("chained")))
 
 
 def _study_one(data, m, constraints, weighting, fit, rules, starts, seed, check, baseline):

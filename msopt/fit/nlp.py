@@ -16,16 +16,30 @@ subject to, as equality constraints ``g(x) = 0`` (not eliminated):
 * the gauge ``||D_{:,p}||^2 = ||E_{p,:}||^2`` per root: the lag term
   ``D (s I - R)^-1 E s`` of Eq. 4 is unchanged by ``D S, S^-1 E`` for any invertible
   diagonal S (it commutes with the diagonal R), so one scale per root is fixed (the
-  sign stays free, a discrete ambiguity that does not hinder Newton steps);
+  sign stays free, a discrete ambiguity that does not hinder Newton steps); with
+  chained roots (R upper bidiagonal, :class:`~msopt.fit.lags.LagBasis`) the S that
+  commute with R are the polynomials in each chain's block, and the balanced gauge of
+  each chain is fixed (:func:`~msopt.fit.lags.gauge_conditions`, one row per root);
 * with free roots: bounds ``lo <= r_p <= hi < 0`` and the ordering with a minimum
   relative gap, ``r_{p+1} <= (1 + gap) r_p``, so that roots stay negative, distinct
-  and sorted (nearest zero first);
+  and sorted (nearest zero first); between chained roots ``r_{p+1} <= r_p`` (they may
+  meet, down to a Jordan block);
 * any user constraints (:mod:`msopt.fit.custom`).
 
 The objective and constraints are exact CasADi expressions; Ipopt runs with exact
 Hessians and MUMPS. The default initial point is the alternating-least-squares
 solution (Eq. 24-29) with the same roots, constraints and weights; the result is
 never worse than a feasible warm start.
+
+Free roots that want to meet: the variable projection runs with a diagonal R at the
+minimum gap (a safeguard of the diagonal form); where its optimum leaves neighbours on
+the gap, each run of them is chained and merged into one Jordan block at the run's
+geometric mean, E is fitted there at fixed roots, and the projection continues with
+the chained roots free to part again or stay together (:func:`_free_projection`).
+Ipopt then runs in that chained basis (CasADi's exact Hessian: the structured one
+covers a diagonal R only); where it cannot confirm the chained point, the diagonal
+point is certified instead. With linear extra constraints the projection keeps a
+diagonal R.
 """
 
 from __future__ import annotations
@@ -1432,6 +1446,8 @@ def _polish(builder, data, table, W, x):
     term-by-term least squares that meet the table constraints exactly; its eps_t."""
     D, E, R, *_ = builder.unpack(x)
     if builder.chained.any():
+        if not np.all(R[1:][builder.chained] <= R[:-1][builder.chained]) or (R >= 0).any():
+            return x, np.inf  # Ipopt's point breaks the chains' order: nothing to polish
         basis = LagBasis(R, builder.chained)
         D, E = balance(basis, D, E)
         sysR = build_term_system(data, table, W, basis)

@@ -37,12 +37,15 @@ class NLPOptions:
     warm_start_cycles : int
         ALS cycles (Eq. 24-29) of the warm start of each start with free roots.
     min_gap : float, optional
-        Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``.
-        Default (None): :data:`DEFAULT_GAP` when the variable projection runs
-        (``varpro_max_iter > 0``), else :data:`DEFAULT_GAP_IPOPT`. Close roots make D
-        columns large and cancelling; Ipopt alone crawls along that valley, which the
-        projection crosses. On the bundled tables the free-root optimum sits on this
-        bound (README: eps_t against the gap).
+        Minimum relative separation of free roots, ``r_{p+1} <= (1 + min_gap) r_p``,
+        between roots that are not chained. Default (None): :data:`DEFAULT_GAP` when the
+        variable projection runs (``varpro_max_iter > 0``), else
+        :data:`DEFAULT_GAP_IPOPT`. Close roots make D columns large and cancelling in
+        the diagonal form; Ipopt alone crawls along that valley, which the projection
+        crosses. With the projection the gap is a safeguard of the diagonal form only:
+        roots that end on it are chained (:class:`~msopt.fit.lags.LagBasis`, R
+        bidiagonal), merged and continued with no gap between them, so that they may
+        meet (:func:`~msopt.fit.fit_nlp`, README "Roots that coalesce").
     varpro_max_iter : int
         After the ALS warm start, at most this many Levenberg-Marquardt steps of variable
         projection (:mod:`msopt.fit.varpro`: D eliminated, E and, with free roots, the

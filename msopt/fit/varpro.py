@@ -726,7 +726,7 @@ def projected_coefficients(data, table, W, R, D, E, constraints: RowConstraints 
     return a[..., 0], a[..., 1], a[..., 2], float(np.sqrt(f))
 
 
-def root_sensitivity(data, table, W, R, E) -> np.ndarray:
+def root_sensitivity(data, table, W, R, E, chained=None) -> np.ndarray:
     """``d eps_t / d log(-r_p)`` of the projected error at roots R and lag matrix E
     (D re-solved, which changes nothing at a fit's own D): zero for a free root at an
     optimum, the multiplier of its constraint for a root on a bound or gap.
@@ -740,9 +740,12 @@ def root_sensitivity(data, table, W, R, E) -> np.ndarray:
     W : ndarray, shape (n_k, n_rows, n_cols)
         The weights.
     R : ndarray, shape (m,)
-        The roots (R diagonal).
+        The roots (R diagonal unless ``chained``).
     E : ndarray, shape (m, n_cols)
         The lag matrix E (rows in the order of R).
+    chained : array_like of bool, shape (m - 1,), optional
+        Chained neighbours (``FitResult.chained``; default none: R diagonal). A
+        chained root's sensitivity moves it with E held in the chained form.
 
     Returns
     -------
@@ -751,7 +754,7 @@ def root_sensitivity(data, table, W, R, E) -> np.ndarray:
     """
     R = np.asarray(R, dtype=float)
     E = np.asarray(E, dtype=float)
-    basis = LagBasis(R)
+    basis = LagBasis(R, chained)
     ts = build_term_system(data, table, W, basis, derivative=True)
     st = _solve(basis, ts.Psi, ts.dPsi, ts.b, E, RowSystem.unconstrained(ts))
     if st is None:
