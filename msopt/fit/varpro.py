@@ -206,32 +206,6 @@ def _chain_norms(E, basis) -> np.ndarray:
     return out
 
 
-def _gauge_curvature(basis, E, JtJ) -> np.ndarray:
-    """A curvature along the gauge of each chain (E moved by the matrices that commute
-    with R, :func:`~msopt.fit.lags.commutant_basis`; the error does not change along
-    them, so ``J^T J`` is singular there): ``sum_k w t_k t_k^T`` with ``t_k`` the unit
-    tangents ``G_k E_c`` and ``w`` the mean diagonal of ``J^T J`` on the chain's E.
-    It leaves the steps' decrease of the error unchanged and keeps them off the
-    directions that only change the representation."""
-    from .lags import commutant_basis
-
-    n = JtJ.shape[0]
-    m, n_c = E.shape
-    out = np.zeros((n, n))
-    for c in np.unique(basis.chain):
-        idx = np.flatnonzero(basis.chain == c)
-        if idx.size < 2:
-            continue
-        sl = (idx[:, None] * n_c + np.arange(n_c)[None, :]).ravel()
-        w = float(np.mean(np.diag(JtJ)[sl]))
-        G = np.asarray(commutant_basis(basis.roots[idx], basis.c[idx[:-1]]), dtype=float)
-        T = np.zeros((idx.size, n))
-        T[:, sl] = (G @ E[idx]).reshape(idx.size, -1)
-        Q, _ = np.linalg.qr(T.T)
-        out += w * (Q @ Q.T)
-    return out
-
-
 class _RootSet:
     """The feasible roots ``lo <= r_p <= hi``, ``r_{p+1} <= (1 + gap_p) r_p`` in the
     parameters ``u_p = log(-r_p)`` (increasing), where every constraint is linear,
@@ -327,8 +301,6 @@ def _levenberg_marquardt(problem, E, u, rs, max_iter, rtol):
     for _ in range(int(max_iter)):
         f = cur.f
         JtJ, g = normal(cur, E)
-        if getattr(cur, "basis", None) is not None and not cur.basis.diagonal:
-            JtJ = JtJ + _gauge_curvature(cur.basis, E, JtJ)
         dg = np.maximum(np.diag(JtJ), 1e-14 * max(float(np.diag(JtJ).max()), 1e-300))
         tight = rs.tight(u) if rs is not None else []
         while True:
