@@ -1337,10 +1337,29 @@ def _projected_diagonal(data, table, W, ws, max_iter, free=None):
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
+# chains of at most this many roots: each run of roots left on the gap is cut into
+# chains this long from the root nearest zero (a chain of n roots has n (n + 1) / 2 lag
+# functions, and the projection's cost grows with them; on HA145B m = 6 and 8, whole
+# runs as chains reached points Ipopt could not confirm or higher ones)
+CHAIN_MAX = 4
 # fixed-root projection steps that fit E to the merged chains before the roots are free
 CHAIN_START_STEPS = 100
-# cap on the chained projection's steps
+# cap on the chained projection's steps (HA145B m = 4 to 8 converge in 40 to 210); a
+# point at the cap is no optimum, and Ipopt crawls from one in the chained basis, so
+# the diagonal point is certified instead
 CHAIN_STEPS = 300
+
+
+def _runs(pairs: np.ndarray, longest: int) -> np.ndarray:
+    """``pairs`` (neighbours to chain) with each run of consecutive ones cut into chains
+    of at most ``longest`` roots, from the root nearest zero."""
+    out = np.asarray(pairs, dtype=bool).copy()
+    n = 1
+    for lv in range(out.size):
+        n = n + 1 if out[lv] else 1
+        if n > longest:
+            out[lv], n = False, 1
+    return out
 
 
 def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
@@ -1361,7 +1380,7 @@ def _free_projection(data, table, W, ws, max_iter, free):
     pt, stopped = _projected_diagonal(data, table, W, ws, max_iter, free)
     m = pt.R.size
     none = np.zeros(max(m - 1, 0), dtype=bool)
-    ch = _at_gap(pt.R, gap) if m > 1 else none
+    ch = _runs(_at_gap(pt.R, gap), CHAIN_MAX) if m > 1 else none
     diagonal = [(pt, stopped, none)]
     if not ch.any():
         return diagonal
@@ -1384,13 +1403,11 @@ def _free_projection(data, table, W, ws, max_iter, free):
         log.info("chained projection cannot start (%s)", exc)
         return diagonal
     log.info("chained projection: %d steps, eps %.6g -> %.6g", steps, pt.eps_total, eps)
-    if not eps < pt.eps_total:
+    if not eps < pt.eps_total or steps >= cap:
         return diagonal
     basis = LagBasis(R, ch)
     D, E = balance(basis, D, E)
     A0, A1, A2, eps = projected_coefficients(data, table, W, basis, D, E)
-    # at the cap too Ipopt starts there as from an optimum (its iterations capped): it
-    # confirms the point or the diagonal one is certified instead
     return [(_Point(D, E, R, A0, A1, A2, eps), True, ch.copy()),
             *diagonal]
 
