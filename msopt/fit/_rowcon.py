@@ -552,6 +552,31 @@ def _extra_rows(Wk, dWk, wr, E, D, basis, n_e, n):
     return U, Sk
 
 
+def _root_parts(T, D, E, rd, M4, A, basis, UtU, P, S, Utr) -> None:
+    """The roots' columns of :func:`rows_normal_equations`'s ``U^T U``, ``P``, ``S``
+    and ``U^T r`` (filled in place); ``A`` its ``U_E`` with the rows of each column j
+    of E stacked."""
+    g, n_c, L, _ = T.shape
+    m = basis.m
+    n_e = m * n_c
+    pf, qf, df, dl = basis.pf, basis.qf, basis.dep_f, basis.dep_l
+    vdep = D[:, pf[df]][:, None, :] * E[qf[df]].T[None, :, :]  # (g, n_c, n_dep)
+    if basis.diagonal:
+        Uu = T * vdep[:, :, None, :]
+    else:
+        Uu = (T * vdep[:, :, None, :]) @ _onehot(dl, m)
+    B = Uu.transpose(1, 0, 2, 3).reshape(n_c, g * L, m)
+    Eu = (A.transpose(0, 2, 1) @ B).transpose(1, 0, 2).reshape(n_e, m)
+    UtU[:n_e, n_e:] = Eu
+    UtU[n_e:, :n_e] = Eu.T
+    Uf = Uu.reshape(-1, m)
+    UtU[n_e:, n_e:] = Uf.T @ Uf
+    P[:, :, n_e:] = M4.reshape(g, n_c * L, m).transpose(0, 2, 1) @ Uu.reshape(g, -1, m)
+    val = np.einsum("gjd,dj->gd", np.einsum("gjld,gjl->gjd", T, rd), E[qf[df]])
+    np.add.at(S, (slice(None), pf[df], n_e + dl), val)
+    Utr[n_e:] = Uf.T @ rd.reshape(-1)
+
+
 def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, basis):
     """``J^T J`` and ``J^T r`` of a group of rows' residuals (summed over the rows), as a
     function of E (q-major, ``q * n_cols + j``) and, when ``T`` (the derivatives of
@@ -615,22 +640,7 @@ def rows_normal_equations(Psi, T, E, sol: RowSolution, gs: _GroupSystem, basis):
     Utr = np.zeros(n)
     Utr[:n_e] = (UE.transpose(0, 1, 3, 2) @ rd[..., None])[..., 0].sum(axis=0).T.ravel()
     if n_u:
-        df, dl = basis.dep_f, basis.dep_l
-        vdep = D[:, pf[df]][:, None, :] * E[qf[df]].T[None, :, :]  # (g, n_c, n_dep)
-        if basis.diagonal:
-            Uu = T * vdep[:, :, None, :]
-        else:
-            Uu = (T * vdep[:, :, None, :]) @ _onehot(dl, m)
-        B = Uu.transpose(1, 0, 2, 3).reshape(n_c, g * L, m)
-        Eu = (A.transpose(0, 2, 1) @ B).transpose(1, 0, 2).reshape(n_e, m)
-        UtU[:n_e, n_e:] = Eu
-        UtU[n_e:, :n_e] = Eu.T
-        Uf = Uu.reshape(-1, m)
-        UtU[n_e:, n_e:] = Uf.T @ Uf
-        P[:, :, n_e:] = M4.reshape(g, n_c * L, m).transpose(0, 2, 1) @ Uu.reshape(g, -1, m)
-        val = np.einsum("gjd,dj->gd", np.einsum("gjld,gjl->gjd", T, rd), E[qf[df]])
-        np.add.at(S, (slice(None), pf[df], n_e + dl), val)
-        Utr[n_e:] = Uf.T @ rd.reshape(-1)
+        _root_parts(T, D, E, rd, M4, A, basis, UtU, P, S, Utr)
     if gs.Ws.shape[1]:
         Us, Ss = _extra_rows(gs.Ws, gs.dWs if n_u else None, sol.rs, E, D, basis, n_e, n)
         Uf = Us.reshape(-1, n)
