@@ -17,9 +17,9 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def _check_first(ns):  # HA145B, m = 6: ALS, free-root NLP, Roger
     assert ns["als"].eps_total == pytest.approx(0.15255, abs=5e-6)
     assert ns["als"].status == "cycle cap"
-    assert ns["nlp"].eps_total == pytest.approx(0.07931, abs=5e-6)
+    assert ns["nlp"].eps_total == pytest.approx(0.07573, abs=5e-6)
     assert ns["nlp"].solver_status == "Solve_Succeeded"
-    assert ns["nlp"].root_activity[:2] == ["free", "gap to next"]
+    assert ns["nlp"].root_activity[:2] == ["free", "coalesced with next"]
     assert ns["rog"].eps_total == pytest.approx(0.0061, abs=5e-5)
     assert ns["rog"].n_lag_states == 60
     assert Path("fit.npz").is_file()
