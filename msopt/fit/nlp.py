@@ -33,9 +33,10 @@ never worse than a feasible warm start.
 
 Free roots that want to meet: the variable projection runs with a diagonal R at the
 minimum gap (a safeguard of the diagonal form); where its optimum leaves neighbours on
-the gap, each run of them is chained and merged into one Jordan block at the run's
-geometric mean, E is fitted there at fixed roots, and the projection continues with
-the chained roots free to part again or stay together (:func:`_free_projection`).
+the gap (and not every root in one gap chain), each run of them is cut into chains of
+at most four roots, each merged into one Jordan block at its geometric mean, E is
+fitted there at fixed roots, and the projection continues with the chained roots free
+to part again or stay together (:func:`_free_projection`).
 Ipopt then runs in that chained basis (CasADi's exact Hessian: the structured one
 covers a diagonal R only); where it cannot confirm the chained point, the diagonal
 point is certified instead. With linear extra constraints the projection keeps a
@@ -1370,20 +1371,26 @@ def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
 
 def _free_projection(data, table, W, ws, max_iter, free):
     """The free-root projection: with a diagonal R at the minimum gap (a safeguard);
-    where roots end on that gap, each run of them merged into one Jordan block (chained
-    roots at the run's geometric mean, :class:`~msopt.fit.lags.LagBasis`), E fitted
-    there at fixed roots and the projection continued with the chained roots free to
-    part again or stay together (no gap between them). The chained point is kept where
-    it lowers eps_t. Returns the points (the chained one first, then the diagonal one),
+    where roots end on that gap (but not every root in one gap chain), each run of them
+    cut into chains of at most :data:`CHAIN_MAX` roots, each merged into one Jordan
+    block (chained roots at their geometric mean, :class:`~msopt.fit.lags.LagBasis`),
+    E fitted there at fixed roots and the projection continued with the chained roots
+    free to part again or stay together (no gap between them). The chained point is
+    kept where it lowers eps_t and its projection converges within
+    :data:`CHAIN_STEPS`. Returns the points (the chained one first, then the diagonal one),
     each with whether its projection stopped before its cap and its chains."""
     lo, hi, gap = free
     pt, stopped = _projected_diagonal(data, table, W, ws, max_iter, free)
     m = pt.R.size
     none = np.zeros(max(m - 1, 0), dtype=bool)
-    ch = _runs(_at_gap(pt.R, gap), CHAIN_MAX) if m > 1 else none
+    on_gap = _at_gap(pt.R, gap) if m > 1 else none
     diagonal = [(pt, stopped, none)]
-    if not ch.any():
+    if not on_gap.any() or on_gap.all():
+        # every root pressed into one gap chain (the fighter, the transport): its chains
+        # press against each other at the gap between them and the chained projection
+        # crawls (README "Roots that coalesce"), so the diagonal optimum is kept
         return diagonal
+    ch = _runs(on_gap, CHAIN_MAX)
     basis, D, E = LagBasis(pt.R), pt.D, pt.E
     for lv in np.flatnonzero(ch):  # the same approximation with the runs chained
         basis, T = basis.with_chain(int(lv))
