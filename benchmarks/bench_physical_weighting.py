@@ -55,7 +55,7 @@ def structural_block(problem):
     n = d.n_s
     ss = d.replace(Q=d.Q[:, :n, :n], n_c=0, n_g=0, n_h=0, row_labels=d.row_labels[:n],
                    col_labels=d.col_labels[:n])
-    return replace(problem, aero=ss, loads=())
+    return replace(problem, aero=ss, loads=(), tables=None)
 
 
 def _case(name):

@@ -337,6 +337,24 @@ class PhysicalWeighting:
       ``Wbar_cc,ij = q / |T_c,ii|``, ``Wbar_cg,ij = (q/V) sqrt(Phi_w,j) / |T_c,ii|`` with
       ``T_c,ii`` of Eq. 44, and one normaliser for the three (Eq. 46-49).
 
+    **The rigid-body normaliser** (the rule that keeps the paper's weights where they are
+    defined, on a free-free table, ``AeroData.rigid_modes``). ``C(ik)`` of a rigid-body
+    freedom vanishes as k -> 0 (no stiffness; ``C(0)`` is singular), so Eq. 35 weights
+    its rows and columns like ``1/k`` to ``1/k^2`` at the smallest tabulated k: their
+    largest ``Wbar |Q|`` is set by where the table happens to start (the transport's
+    k = 0.001 point carries 98 % of its structural block's weighted sum of squares), and
+    the paper's normaliser (Eq. 36: the largest term is 1) scales every elastic term by
+    that choice (dropping the transport's k = 0.001 point scales them by 4.2). Each
+    physical group is therefore normalised by its largest ``Wbar |Q|`` outside the
+    rigid-body rows and columns, whose weights are defined at every k, and the terms of
+    the rigid-body rows and columns keep their Eq. 35-48 weights capped at
+    ``Wbar |Q| <= 1`` (the level of Eq. 31) where the singularity lifts them above the
+    group's largest: near k = 0 their value and slope are held by the rigid-body
+    constraints anyway. The weights of the elastic terms are the paper's up to one factor
+    per group and do not depend on the table's smallest k. A table without rigid-body
+    modes (a cantilever) is weighted exactly as published; so is a free-free one whose
+    largest term is elastic already (the fighter).
+
     A control column whose gains are all zero has all-zero weights (Eq. 26 singular):
     this raises; the paper replaces zero gains by 0.001 for the weighting, which
     :func:`static_control_law` does when asked (``min_gain``).
@@ -573,21 +591,52 @@ def _structure_row_weights(data: AeroData, pw: PhysicalWeighting, q: float, L: f
     return Cinv
 
 
+def _rigid_mask(data: AeroData) -> np.ndarray:
+    """``(n_rows, n_cols)`` mask of the terms in a rigid-body row or column of the
+    structural partition (the rigid-body normaliser rule, :class:`PhysicalWeighting`)."""
+    rigid = np.zeros(data.n_rows, dtype=bool)
+    rigid[list(data.rigid_modes)] = True
+    rigid_col = np.zeros(data.n_cols, dtype=bool)
+    rigid_col[list(data.rigid_modes)] = True
+    return rigid[:, None] | rigid_col[None, :]
+
+
+def _normalize_group(W: np.ndarray, absQ: np.ndarray, rigid: np.ndarray, rows, cols) -> float:
+    """Scale one physically weighted group of ``W`` in place so that its largest
+    ``W |Q|`` outside the rigid-body rows and columns is 1, those of the rigid-body rows
+    and columns capped at 1 (the rigid-body normaliser rule of :class:`PhysicalWeighting`;
+    the paper's Eq. 36, 40, 43, 49 when the table has no rigid-body modes). Returns the
+    group's normaliser (0 when its weights are all zero)."""
+    block = W[:, rows, cols]
+    mag = absQ[:, rows, cols] * block
+    r = rigid[rows, cols]
+    well = mag[:, ~r]
+    top = well.max() if well.size and well.max() > 0 else mag.max(initial=0.0)
+    if top <= 0:
+        return 0.0
+    block = block / top
+    if r.any():  # W |Q| <= 1 on the rigid-body rows and columns
+        a = absQ[:, rows, cols]
+        cap = np.where(a > 0, 1.0 / np.where(a > 0, a, 1.0), np.inf)
+        block = np.where(r[None, :, :], np.minimum(block, cap), block)
+    W[:, rows, cols] = block
+    return float(top)
+
+
 def _normalize_structure_groups(data: AeroData, W: np.ndarray, absQ: np.ndarray,
                                 given: dict[str, bool]) -> None:
     """Scale each physically weighted structural group of ``W`` in place so that its
-    largest ``W |Q|`` is 1 (Eq. 36, 40, 43)."""
+    largest ``W |Q|`` is 1 (Eq. 36, 40, 43; with rigid-body modes the largest outside
+    their rows and columns, the rigid-body normaliser rule of :class:`PhysicalWeighting`)."""
     part = data.partition
     s_, c_, g_ = part.s, part.c, part.g
+    rigid = _rigid_mask(data)
     for sl_r, sl_c, name in ((s_, s_, "structure"), (s_, c_, "controls"),
                              (s_, g_, "gusts")):  # Eq. 36, 40, 43
-        block = W[:, sl_r, sl_c]
-        if block.size and given.get(name):
-            top = (absQ[:, sl_r, sl_c] * block).max()
-            if top <= 0:
+        if W[:, sl_r, sl_c].size and given.get(name):
+            if _normalize_group(W, absQ, rigid, sl_r, sl_c) <= 0:
                 raise ValueError("physical weights of a group are all zero (zero gains or "
                                  "response points?)")
-            W[:, sl_r, sl_c] = block / top
 
 
 def _hinge_row_weights(data: AeroData, pw: PhysicalWeighting, q: float, L: float,
@@ -616,8 +665,7 @@ def _hinge_row_weights(data: AeroData, pw: PhysicalWeighting, q: float, L: float
         if n_g:
             phi = dryden_psd(k, V=V, b=b, scale_length=L, intensity=pw.intensity)
             W[ell, h_, g_] = (q / V) * np.sqrt(phi) / aT[:, None]  # Eq. 48
-    top = (absQ[:, h_, :] * W[:, h_, :]).max()  # Eq. 49: one normaliser
-    W[:, h_, :] /= top
+    _normalize_group(W, absQ, _rigid_mask(data), h_, slice(None))  # Eq. 49: one normaliser
 
 
 def _term_scale(data: AeroData, peak: np.ndarray) -> np.ndarray:
