@@ -364,11 +364,14 @@ def test_free_free_transport_fit_falls_with_m_and_keeps_its_mass():
     assert eps[0] > eps[1] > eps[2], eps
 
 
-def test_free_free_transport_flutter_with_physical_weights():
+@pytest.mark.parametrize("m", [6, 10])
+def test_free_free_transport_flutter_with_physical_weights(m):
     """The transport's structural block, physical weights at 200 m/s (0.78 of the p-k
-    flutter speed), free-root NLP at m = 6: Ipopt converges from the projected optimum
-    and the state-space flutter speed is within 0.2 % of p-k on the table (the table's
-    own interpolation: p-k with linear instead of cubic interpolation moves it 0.01 %)."""
+    flutter speed), free-root NLP at m = 6 and 10: Ipopt converges from the projected
+    optimum and the state-space flutter speed is within 0.05 % of p-k on the table, as
+    at every m = 4 ... 12 with the rigid-body normaliser (README; the paper's Eq. 36
+    normaliser: up to 0.091 %; the table's own interpolation: p-k with linear instead
+    of cubic interpolation moves it 0.01 %)."""
     from msopt.fit import fit_nlp
     from msopt.flight import SpeedSweep
     from msopt.flutter import compare_flutter, pk_flutter, statespace_flutter
@@ -380,7 +383,7 @@ def test_free_free_transport_flutter_with_physical_weights():
     ss = d.replace(Q=d.Q[:, :n, :n], n_c=0, n_g=0, n_h=0, row_labels=d.row_labels[:n],
                    col_labels=d.col_labels[:n])
     pw = PhysicalWeighting(p.structure, rho=p.rho, V=200.0)
-    fit = fit_nlp(ss, lags=6, constraints=p.constraints, weighting=pw, free_roots=True)
+    fit = fit_nlp(ss, lags=m, constraints=p.constraints, weighting=pw, free_roots=True)
     assert fit.solver_status == "Solve_Succeeded" and fit.success, fit.message
     sweep = SpeedSweep(p.rho, np.arange(200.0, 300.1, 4.0))  # around flutter (256.8 m/s)
     with warnings.catch_warnings():
@@ -388,4 +391,53 @@ def test_free_free_transport_flutter_with_physical_weights():
         base = pk_flutter(ss, p.structure, sweep=sweep).first()
         model = statespace_flutter(fit, p.structure, sweep=sweep)
     assert not model.unstable_at_start
-    assert abs(compare_flutter(model.first(), base).speed_pct) < 0.2
+    assert abs(compare_flutter(model.first(), base).speed_pct) < 0.05
+
+
+def _transport_structure():
+    from problems import transport
+
+    p = transport.load()
+    d = p.aero
+    n = d.n_s
+    return p, d.replace(Q=d.Q[:, :n, :n], n_c=0, n_g=0, n_h=0, row_labels=d.row_labels[:n],
+                        col_labels=d.col_labels[:n])
+
+
+def test_rigid_body_normaliser_keeps_elastic_weights_off_the_smallest_k():
+    """The rigid-body normaliser on the transport's structural block (5 rigid-body + 15
+    elastic modes, first k = 0.001): ``C(ik)^-1`` (Eq. 33, computed here on its own) of
+    the rigid-body freedoms grows as k -> 0, so the paper's Eq. 36 normaliser moves with
+    the table's smallest k (by more than 4x when the k = 0.001 point is dropped). With
+    the rule the elastic terms are ``|C^-1|_ji`` over their own largest weighted term
+    (the same whether or not that point is tabulated), and the terms of rigid-body rows
+    and columns keep ``|C^-1|_ji`` capped at ``W |Q| <= 1``."""
+    p, ss = _transport_structure()
+    s, q, V, n = p.structure, 0.5 * p.rho * 200.0**2, 200.0, ss.n_s
+    raw = np.empty(ss.Q.shape)
+    for ell, k in enumerate(ss.k):
+        w = k * V / ss.b
+        raw[ell] = np.abs(np.linalg.inv(-s.M * w**2 + 1j * s.B * w + s.K - q * ss.Q[ell])).T
+    absQ = np.abs(ss.Q)
+    mag = raw * absQ
+    el = list(ss.elastic_modes)
+    assert mag.max() / mag[1:].max() > 4.0  # Eq. 36's normaliser without k = 0.001: x4.2
+    top = mag[:, el][:, :, el].max()
+    assert mag[1:, el][:, :, el].max() == top  # the elastic one is not at k = 0.001
+    expect = raw / top
+    rigid = np.zeros((n, n), dtype=bool)
+    rigid[list(ss.rigid_modes), :] = rigid[:, list(ss.rigid_modes)] = True
+    with np.errstate(divide="ignore"):  # exact zeros of the table: no cap
+        expect[:, rigid] = np.minimum(expect[:, rigid], 1.0 / absQ[:, rigid])
+    pw = PhysicalWeighting(s, rho=p.rho, V=V, floor=1e-3)
+    W = pw.weights(ss)
+    free = expect * absQ.max(axis=0) >= 1e-3  # the floor (1e-3) does not bind there
+    assert free[:, rigid].any() and free[:, ~rigid].any()
+    np.testing.assert_allclose(W[free], expect[free], rtol=1e-9)
+    Qb = W * absQ
+    assert Qb[:, ~rigid].max() == pytest.approx(1.0, abs=1e-12)
+    assert Qb[:, rigid].max() == pytest.approx(1.0, abs=1e-12)  # capped; raw: 7.6x the top
+    assert mag[:, rigid].max() / top > 7
+    cut = ss.replace(Q=ss.Q[1:], k=ss.k[1:])  # the table from k = 0.01 on
+    W1 = PhysicalWeighting(s, rho=p.rho, V=V, floor=1e-3).weights(cut)
+    np.testing.assert_allclose(W1[:, el][:, :, el], W[1:, el][:, :, el], rtol=1e-9)
