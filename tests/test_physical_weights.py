@@ -441,3 +441,30 @@ def test_rigid_body_normaliser_keeps_elastic_weights_off_the_smallest_k():
     cut = ss.replace(Q=ss.Q[1:], k=ss.k[1:])  # the table from k = 0.01 on
     W1 = PhysicalWeighting(s, rho=p.rho, V=V, floor=1e-3).weights(cut)
     np.testing.assert_allclose(W1[:, el][:, :, el], W[1:, el][:, :, el], rtol=1e-9)
+
+
+def test_mixed_weighting_puts_every_block_on_the_structural_blocks_rms():
+    """Mixed weighting of the transport's full table (physical structure and hinge rows,
+    normalized control and gust columns): every block's RMS weighted magnitude equals
+    the structural block's; the structural block keeps the weights of that block alone
+    and the normalized blocks are Eq. 31 (``1 / max(max_l |Q_ij|, 1)``, computed here)
+    times one factor each."""
+    p, ss = _transport_structure()
+    d = p.aero
+    n, nc = d.n_s, d.n_c
+    pw = PhysicalWeighting(p.structure, rho=p.rho, V=200.0, normalize_missing=True)
+    assert pw.blocks(d) == {"structure": "physical", "controls": "normalized",
+                            "gusts": "normalized", "hinge rows": "physical"}
+    W = pw.weights(d)
+    absQ = np.abs(d.Q)
+    blocks = [(slice(0, n), slice(0, n)), (slice(0, n), slice(n, n + nc)),
+              (slice(0, n), slice(n + nc, None)), (slice(n, None), slice(None))]
+    rms = [np.sqrt(np.mean((W[:, r, c] * absQ[:, r, c]) ** 2)) for r, c in blocks]
+    np.testing.assert_allclose(rms[1:], rms[0], rtol=1e-12)
+    alone = PhysicalWeighting(p.structure, rho=p.rho, V=200.0).weights(ss)
+    np.testing.assert_allclose(W[:, :n, :n], alone, rtol=1e-12)
+    eq31 = 1.0 / np.maximum(absQ.max(axis=0), 1.0)
+    for r, c in blocks[1:3]:
+        ratio = W[:, r, c] / eq31[None, r, c]
+        np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-12)
+        assert ratio.flat[0] < 1.0  # they lose weight to the structural block
