@@ -10,7 +10,8 @@ speeds):
 * ``structure``: the transport's structural block ``Q[:, :20, :20]`` alone, physical;
 * ``fighter``: the fighter (2 rigid-body + 10 elastic modes), physical;
 * ``floor0``: the three physical fits again with ``floor = 0`` (P0; the paper's weights
-  on every term but the zeros of the table, :data:`msopt.weights.ZERO_TERM`).
+  on every term but the zeros of the table, :data:`msopt.weights.ZERO_TERM`, up to the
+  rigid-body normaliser and, mixed, the blocks' one scale: :class:`PhysicalWeighting`).
 
 For each m: eps_t (each fit in its own weights), the state-space flutter speed and
 frequency errors against p-k on the table (%), the fit's time (s) and the ratio of the

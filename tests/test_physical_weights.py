@@ -223,8 +223,9 @@ def test_mixed_weighting_blocks_are_physical_or_normalized():
     """Mixed weighting (``normalize_missing``): the structural block is the physical
     weighting of the structural table alone (Eq. 35-36 and the floor are per group and
     per term), control and gust columns without their inputs get Eq. 31, and hinge rows
-    (Eq. 44-49 need Msc and Mcc, not the control law) equal those of the full physical
-    weighting with any control law."""
+    (Eq. 44-49 need Msc and Mcc, not the control law) those of the full physical
+    weighting with any control law, each of these blocks times one factor (the blocks'
+    one scale)."""
     from msopt.flight import FlightCondition
     from msopt.weights import make_weights, normalized_weights, static_control_law
     from problems import transport
@@ -243,12 +244,15 @@ def test_mixed_weighting_blocks_are_physical_or_normalized():
     assert name_ss == "physical"
     np.testing.assert_allclose(W[:, :n_s, :n_s], W_ss, rtol=1e-13)
     norm = normalized_weights(d)
-    np.testing.assert_array_equal(W[:, :n_s, n_s:], norm[:, :n_s, n_s:])
+    for cols in (d.partition.c, d.partition.g):
+        ratio = W[:, :n_s, cols] / norm[:, :n_s, cols]
+        np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-13)
     law = static_control_law(np.ones((d.n_c, 1)))
     full = PhysicalWeighting(p.structure, flight=fc, sensors=np.ones((1, n_s)),
                              control_law=law, gust_points=np.ones((d.n_g, n_s)))
     assert set(full.blocks(d).values()) == {"physical"}
-    np.testing.assert_allclose(W[:, n_s:, :], full.weights(d)[:, n_s:, :], rtol=1e-13)
+    ratio = W[:, n_s:, :] / full.weights(d)[:, n_s:, :]
+    np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-13)
     with pytest.raises(ValueError, match="needs sensors .* or weighting 'mixed'"):
         PhysicalWeighting(p.structure, flight=fc).weights(d)
 
@@ -463,8 +467,8 @@ def test_mixed_weighting_puts_every_block_on_the_structural_blocks_rms():
     np.testing.assert_allclose(rms[1:], rms[0], rtol=1e-12)
     alone = PhysicalWeighting(p.structure, rho=p.rho, V=200.0).weights(ss)
     np.testing.assert_allclose(W[:, :n, :n], alone, rtol=1e-12)
-    eq31 = 1.0 / np.maximum(absQ.max(axis=0), 1.0)
+    eq31 = 1.0 / np.maximum(absQ.max(axis=0), 1.0)  # Eq. 31, computed here
     for r, c in blocks[1:3]:
         ratio = W[:, r, c] / eq31[None, r, c]
         np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-12)
-        assert ratio.flat[0] < 1.0  # they lose weight to the structural block
+        assert ratio.flat[0] < 0.25  # controls 0.22, gust 0.14 of Eq. 31
