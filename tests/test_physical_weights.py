@@ -223,8 +223,9 @@ def test_mixed_weighting_blocks_are_physical_or_normalized():
     """Mixed weighting (``normalize_missing``): the structural block is the physical
     weighting of the structural table alone (Eq. 35-36 and the floor are per group and
     per term), control and gust columns without their inputs get Eq. 31, and hinge rows
-    (Eq. 44-49 need Msc and Mcc, not the control law) equal those of the full physical
-    weighting with any control law."""
+    (Eq. 44-49 need Msc and Mcc, not the control law) those of the full physical
+    weighting with any control law, each of these blocks times one factor (the blocks'
+    one scale)."""
     from msopt.flight import FlightCondition
     from msopt.weights import make_weights, normalized_weights, static_control_law
     from problems import transport
@@ -243,12 +244,15 @@ def test_mixed_weighting_blocks_are_physical_or_normalized():
     assert name_ss == "physical"
     np.testing.assert_allclose(W[:, :n_s, :n_s], W_ss, rtol=1e-13)
     norm = normalized_weights(d)
-    np.testing.assert_array_equal(W[:, :n_s, n_s:], norm[:, :n_s, n_s:])
+    for cols in (d.partition.c, d.partition.g):
+        ratio = W[:, :n_s, cols] / norm[:, :n_s, cols]
+        np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-13)
     law = static_control_law(np.ones((d.n_c, 1)))
     full = PhysicalWeighting(p.structure, flight=fc, sensors=np.ones((1, n_s)),
                              control_law=law, gust_points=np.ones((d.n_g, n_s)))
     assert set(full.blocks(d).values()) == {"physical"}
-    np.testing.assert_allclose(W[:, n_s:, :], full.weights(d)[:, n_s:, :], rtol=1e-13)
+    ratio = W[:, n_s:, :] / full.weights(d)[:, n_s:, :]
+    np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-13)
     with pytest.raises(ValueError, match="needs sensors .* or weighting 'mixed'"):
         PhysicalWeighting(p.structure, flight=fc).weights(d)
 
@@ -364,11 +368,14 @@ def test_free_free_transport_fit_falls_with_m_and_keeps_its_mass():
     assert eps[0] > eps[1] > eps[2], eps
 
 
-def test_free_free_transport_flutter_with_physical_weights():
+@pytest.mark.parametrize("m", [6, 10])
+def test_free_free_transport_flutter_with_physical_weights(m):
     """The transport's structural block, physical weights at 200 m/s (0.78 of the p-k
-    flutter speed), free-root NLP at m = 6: Ipopt converges from the projected optimum
-    and the state-space flutter speed is within 0.2 % of p-k on the table (the table's
-    own interpolation: p-k with linear instead of cubic interpolation moves it 0.01 %)."""
+    flutter speed), free-root NLP at m = 6 and 10: Ipopt converges from the projected
+    optimum and the state-space flutter speed is within 0.05 % of p-k on the table, as
+    at every m = 4 ... 12 with the rigid-body normaliser (README; the paper's Eq. 36
+    normaliser: up to 0.091 %; the table's own interpolation: p-k with linear instead
+    of cubic interpolation moves it 0.01 %)."""
     from msopt.fit import fit_nlp
     from msopt.flight import SpeedSweep
     from msopt.flutter import compare_flutter, pk_flutter, statespace_flutter
@@ -380,7 +387,7 @@ def test_free_free_transport_flutter_with_physical_weights():
     ss = d.replace(Q=d.Q[:, :n, :n], n_c=0, n_g=0, n_h=0, row_labels=d.row_labels[:n],
                    col_labels=d.col_labels[:n])
     pw = PhysicalWeighting(p.structure, rho=p.rho, V=200.0)
-    fit = fit_nlp(ss, lags=6, constraints=p.constraints, weighting=pw, free_roots=True)
+    fit = fit_nlp(ss, lags=m, constraints=p.constraints, weighting=pw, free_roots=True)
     assert fit.solver_status == "Solve_Succeeded" and fit.success, fit.message
     sweep = SpeedSweep(p.rho, np.arange(200.0, 300.1, 4.0))  # around flutter (256.8 m/s)
     with warnings.catch_warnings():
@@ -388,4 +395,80 @@ def test_free_free_transport_flutter_with_physical_weights():
         base = pk_flutter(ss, p.structure, sweep=sweep).first()
         model = statespace_flutter(fit, p.structure, sweep=sweep)
     assert not model.unstable_at_start
-    assert abs(compare_flutter(model.first(), base).speed_pct) < 0.2
+    assert abs(compare_flutter(model.first(), base).speed_pct) < 0.05
+
+
+def _transport_structure():
+    from problems import transport
+
+    p = transport.load()
+    d = p.aero
+    n = d.n_s
+    return p, d.replace(Q=d.Q[:, :n, :n], n_c=0, n_g=0, n_h=0, row_labels=d.row_labels[:n],
+                        col_labels=d.col_labels[:n])
+
+
+def test_rigid_body_normaliser_keeps_elastic_weights_off_the_smallest_k():
+    """The rigid-body normaliser on the transport's structural block (5 rigid-body + 15
+    elastic modes, first k = 0.001): ``C(ik)^-1`` (Eq. 33, computed here on its own) of
+    the rigid-body freedoms grows as k -> 0, so the paper's Eq. 36 normaliser moves with
+    the table's smallest k (by more than 4x when the k = 0.001 point is dropped). With
+    the rule the elastic terms are ``|C^-1|_ji`` over their own largest weighted term
+    (the same whether or not that point is tabulated), and the terms of rigid-body rows
+    and columns keep ``|C^-1|_ji`` capped at ``W |Q| <= 1``."""
+    p, ss = _transport_structure()
+    s, q, V, n = p.structure, 0.5 * p.rho * 200.0**2, 200.0, ss.n_s
+    raw = np.empty(ss.Q.shape)
+    for ell, k in enumerate(ss.k):
+        w = k * V / ss.b
+        raw[ell] = np.abs(np.linalg.inv(-s.M * w**2 + 1j * s.B * w + s.K - q * ss.Q[ell])).T
+    absQ = np.abs(ss.Q)
+    mag = raw * absQ
+    el = list(ss.elastic_modes)
+    assert mag.max() / mag[1:].max() > 4.0  # Eq. 36's normaliser without k = 0.001: x4.2
+    top = mag[:, el][:, :, el].max()
+    assert mag[1:, el][:, :, el].max() == top  # the elastic one is not at k = 0.001
+    expect = raw / top
+    rigid = np.zeros((n, n), dtype=bool)
+    rigid[list(ss.rigid_modes), :] = rigid[:, list(ss.rigid_modes)] = True
+    with np.errstate(divide="ignore"):  # exact zeros of the table: no cap
+        expect[:, rigid] = np.minimum(expect[:, rigid], 1.0 / absQ[:, rigid])
+    pw = PhysicalWeighting(s, rho=p.rho, V=V, floor=1e-3)
+    W = pw.weights(ss)
+    free = expect * absQ.max(axis=0) >= 1e-3  # the floor (1e-3) does not bind there
+    assert free[:, rigid].any() and free[:, ~rigid].any()
+    np.testing.assert_allclose(W[free], expect[free], rtol=1e-9)
+    Qb = W * absQ
+    assert Qb[:, ~rigid].max() == pytest.approx(1.0, abs=1e-12)
+    assert Qb[:, rigid].max() == pytest.approx(1.0, abs=1e-12)  # capped; raw: 7.6x the top
+    assert mag[:, rigid].max() / top > 7
+    cut = ss.replace(Q=ss.Q[1:], k=ss.k[1:])  # the table from k = 0.01 on
+    W1 = PhysicalWeighting(s, rho=p.rho, V=V, floor=1e-3).weights(cut)
+    np.testing.assert_allclose(W1[:, el][:, :, el], W[1:, el][:, :, el], rtol=1e-9)
+
+
+def test_mixed_weighting_puts_every_block_on_the_structural_blocks_rms():
+    """Mixed weighting of the transport's full table (physical structure and hinge rows,
+    normalized control and gust columns): every block's RMS weighted magnitude equals
+    the structural block's; the structural block keeps the weights of that block alone
+    and the normalized blocks are Eq. 31 (``1 / max(max_l |Q_ij|, 1)``, computed here)
+    times one factor each."""
+    p, ss = _transport_structure()
+    d = p.aero
+    n, nc = d.n_s, d.n_c
+    pw = PhysicalWeighting(p.structure, rho=p.rho, V=200.0, normalize_missing=True)
+    assert pw.blocks(d) == {"structure": "physical", "controls": "normalized",
+                            "gusts": "normalized", "hinge rows": "physical"}
+    W = pw.weights(d)
+    absQ = np.abs(d.Q)
+    blocks = [(slice(0, n), slice(0, n)), (slice(0, n), slice(n, n + nc)),
+              (slice(0, n), slice(n + nc, None)), (slice(n, None), slice(None))]
+    rms = [np.sqrt(np.mean((W[:, r, c] * absQ[:, r, c]) ** 2)) for r, c in blocks]
+    np.testing.assert_allclose(rms[1:], rms[0], rtol=1e-12)
+    alone = PhysicalWeighting(p.structure, rho=p.rho, V=200.0).weights(ss)
+    np.testing.assert_allclose(W[:, :n, :n], alone, rtol=1e-12)
+    eq31 = 1.0 / np.maximum(absQ.max(axis=0), 1.0)  # Eq. 31, computed here
+    for r, c in blocks[1:3]:
+        ratio = W[:, r, c] / eq31[None, r, c]
+        np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-12)
+        assert ratio.flat[0] < 0.25  # controls 0.22, gust 0.14 of Eq. 31
