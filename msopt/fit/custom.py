@@ -67,14 +67,77 @@ class SymbolicApproximation:
         constant ``DM`` otherwise).
     data : AeroData
         The table being fitted.
+    chained : ndarray of bool, shape (m - 1,), optional
+        Chained neighbouring roots (:class:`~msopt.fit.lags.LagBasis`: R upper
+        bidiagonal with ``c_l = sqrt(r_l r_{l+1})`` above chained roots, which may then
+        coincide). Default none: R diagonal.
     """
 
-    def __init__(self, *, A0, A1, A2, D, E, R, data: AeroData):
+    def __init__(self, *, A0, A1, A2, D, E, R, data: AeroData, chained=None):
         self.A0, self.A1, self.A2, self.D, self.E, self.R = A0, A1, A2, D, E, R
         self.data = data
+        m = int(D.shape[1])
+        self.chained = (np.zeros(max(m - 1, 0), dtype=bool) if chained is None
+                        else np.asarray(chained, dtype=bool).ravel().copy())
+        if self.chained.size != max(m - 1, 0):
+            raise ValueError(f"chained must have m - 1 = {m - 1} entries, got "
+                             f"{self.chained.size}")
+
+    def _functions(self, R):
+        """The lag functions of a chained R: their (p, q) and, per function, the product
+        of the ``c_l`` (expressions of the roots ``R``)."""
+        import casadi as ca
+
+        m = int(self.D.shape[1])
+        chain = np.concatenate([[0], np.cumsum(~self.chained)]).astype(int)
+        c = [ca.sqrt(R[lv] * R[lv + 1]) if self.chained[lv] else None
+             for lv in range(m - 1)]
+        out = []
+        for p in range(m):
+            num = 1.0
+            for q in range(p, m):
+                if chain[q] != chain[p]:
+                    break
+                if q > p:
+                    num = num * c[q - 1]
+                out.append((p, q, num))
+        return out
+
+    def _chained_values(self, k: float | None):
+        """``Re, Im B(ik)`` (or, for ``k = None``, the slope ``B'(0)`` and zeros): the
+        (m, m) matrices, upper triangular within each chain, of the lag functions of a
+        chained R, from one call of a scalar CasADi function of the roots (its
+        derivatives stay cheap inside a matrix graph)."""
+        import casadi as ca
+
+        m = int(self.D.shape[1])
+        r = ca.SX.sym("r", m)
+        Bre, Bim = ca.SX(m, m), ca.SX(m, m)
+        for p, q, num in self._functions(r):
+            if k is None:  # slope at s = 0: prod c / prod (-r)
+                den = 1.0
+                for lv in range(p, q + 1):
+                    den = den * (-r[lv])
+                Bre[p, q] = num / den
+                continue
+            a, b = 0.0, k * num  # s * prod c at s = ik, then one 1 / (ik - r_l) at a time
+            for lv in range(p, q + 1):
+                den = k**2 + r[lv] ** 2
+                fr, fi = -r[lv] / den, -k / den
+                a, b = a * fr - b * fi, a * fi + b * fr
+            Bre[p, q], Bim[p, q] = a, b
+        f = ca.Function("lag_functions", [r], [Bre, Bim])
+        return f(self.R)
+
+    def _lag_products(self, B):
+        """``D B E`` for the (m, m) matrix ``B`` of lag-function values."""
+        import casadi as ca
+
+        return ca.mtimes(ca.mtimes(self.D, B), self.E)
 
     def Q(self, k: float):
-        """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20).
+        """Real and imaginary parts of ``Q~(ik)`` (Eq. 19-20; with chained roots the lag
+        part ``sum_f B_f(ik) D_{:, p_f} E_{q_f, :}`` of :class:`~msopt.fit.lags.LagBasis`).
 
         Parameters
         ----------
@@ -89,18 +152,25 @@ class SymbolicApproximation:
         import casadi as ca
 
         k = float(k)
+        poly_re = self.A0 - k**2 * self.A2
+        poly_im = k * self.A1
+        if self.chained.any():
+            cre, cim = self._chained_values(k)
+            return (poly_re + self._lag_products(cre), poly_im + self._lag_products(cim))
         den = k**2 + self.R**2
         cf = (k**2 / den).T
         cg = (-k * self.R / den).T
         n_r = self.D.shape[0]
-        re = self.A0 - k**2 * self.A2 + ca.mtimes(self.D * ca.repmat(cf, n_r, 1), self.E)
-        im = k * self.A1 + ca.mtimes(self.D * ca.repmat(cg, n_r, 1), self.E)
+        re = poly_re + ca.mtimes(self.D * ca.repmat(cf, n_r, 1), self.E)
+        im = poly_im + ca.mtimes(self.D * ca.repmat(cg, n_r, 1), self.E)
         return re, im
 
     def slope_at_zero(self):
         """``dQ~/d(ik)`` at k = 0: ``A1 - D R^-1 E`` (real), an (n_rows, n_cols) expression."""
         import casadi as ca
 
+        if self.chained.any():
+            return self.A1 + self._lag_products(self._chained_values(None)[0])
         n_r = self.D.shape[0]
         return self.A1 - ca.mtimes(self.D * ca.repmat((1.0 / self.R).T, n_r, 1), self.E)
 

@@ -16,16 +16,31 @@ subject to, as equality constraints ``g(x) = 0`` (not eliminated):
 * the gauge ``||D_{:,p}||^2 = ||E_{p,:}||^2`` per root: the lag term
   ``D (s I - R)^-1 E s`` of Eq. 4 is unchanged by ``D S, S^-1 E`` for any invertible
   diagonal S (it commutes with the diagonal R), so one scale per root is fixed (the
-  sign stays free, a discrete ambiguity that does not hinder Newton steps);
+  sign stays free, a discrete ambiguity that does not hinder Newton steps); with
+  chained roots (R upper bidiagonal, :class:`~msopt.fit.lags.LagBasis`) the S that
+  commute with R are the polynomials in each chain's block, and the balanced gauge of
+  each chain is fixed (:func:`~msopt.fit.lags.gauge_conditions`, one row per root);
 * with free roots: bounds ``lo <= r_p <= hi < 0`` and the ordering with a minimum
   relative gap, ``r_{p+1} <= (1 + gap) r_p``, so that roots stay negative, distinct
-  and sorted (nearest zero first);
+  and sorted (nearest zero first); between chained roots ``r_{p+1} <= r_p`` (they may
+  meet, down to a Jordan block);
 * any user constraints (:mod:`msopt.fit.custom`).
 
 The objective and constraints are exact CasADi expressions; Ipopt runs with exact
 Hessians and MUMPS. The default initial point is the alternating-least-squares
 solution (Eq. 24-29) with the same roots, constraints and weights; the result is
 never worse than a feasible warm start.
+
+Free roots that want to meet: the variable projection runs with a diagonal R at the
+minimum gap (a safeguard of the diagonal form); where its optimum leaves neighbours on
+the gap (and not every root in one gap chain), each run of them is cut into chains of
+at most four roots, each merged into one Jordan block at its geometric mean, E is
+fitted there at fixed roots, and the projection continues with the chained roots free
+to part again or stay together (:func:`_free_projection`).
+Ipopt then runs in that chained basis (CasADi's exact Hessian: the structured one
+covers a diagonal R only); where it cannot confirm the chained point, the diagonal
+point is certified instead. With linear extra constraints the projection keeps a
+diagonal R.
 """
 
 from __future__ import annotations
@@ -54,6 +69,7 @@ from .custom import (
     SymbolicApproximation,
     linear_rows_of,
 )
+from .lags import LagBasis, balance
 from .linear import LinearRows
 from .settings import NLPSettings
 from .varpro import projected_coefficients, refine_lags, refine_lags_and_roots
@@ -113,7 +129,8 @@ def _lin(mask: np.ndarray) -> list[int]:
 class _Builder:
     """One symbolic NLP for a table, its constraints, weights and extras."""
 
-    def __init__(self, data, table, W, m, fixed_roots, extras, settings, bounds):
+    def __init__(self, data, table, W, m, fixed_roots, extras, settings, bounds,
+                 chained=None):
         import casadi as ca
 
         self.ca = ca
@@ -121,6 +138,9 @@ class _Builder:
         self.n_r, self.n_c = data.n_rows, data.n_cols
         self.free = fixed_roots is None
         self.settings = settings
+        # chained neighbouring roots (LagBasis): R upper bidiagonal between them
+        self.chained = (np.zeros(max(m - 1, 0), dtype=bool) if chained is None
+                        else np.asarray(chained, dtype=bool).copy())
         self._variables(fixed_roots)
         parts = self._objective()
         self._fixed_variables()
@@ -129,8 +149,12 @@ class _Builder:
         self.p = self.sym.sym("p", 0, 1)
         self._gauge_and_order(blocks, scales)
         self._extra_rows(extras, parts, blocks, scales)
-        # the structured Hessian knows every built-in constraint; a Custom one needs AD
-        self.structured = not any(isinstance(c, Custom) for c in extras)
+        # the structured Hessian knows every built-in constraint of a diagonal R; a Custom
+        # one, or chained roots, need AD
+        self.custom = any(isinstance(c, Custom) for c in extras)
+        self.structured = not self.custom and not self.chained.any()
+        self._args = (data, table, W, m, fixed_roots, extras, settings, bounds)
+        self._chained_nlps = {}
         self._constraint_vector(blocks, scales)
         self._variable_bounds(bounds)
         self.g_fun = ca.Function("g", [self.x, self.p], [self.g])
@@ -138,6 +162,16 @@ class _Builder:
         self.block_sizes = [int(b[0].shape[0]) for b in blocks]
         self._solver = None
         self._scale = None
+
+    def with_chains(self, chained) -> _Builder:
+        """The same NLP with these neighbouring roots chained (built once per set of
+        chains and kept)."""
+        key = tuple(bool(c) for c in np.asarray(chained, dtype=bool))
+        if not any(key):
+            return self
+        if key not in self._chained_nlps:
+            self._chained_nlps[key] = _Builder(*self._args, chained=np.array(key))
+        return self._chained_nlps[key]
 
     def _variables(self, fixed_roots) -> None:
         """The unknowns ``x`` (D, E, with free roots R, then A0, A1, A2, each matrix
@@ -166,7 +200,8 @@ class _Builder:
         A0 = ca.reshape(x[self.slices["A0"]], n_r, n_c)
         A1 = ca.reshape(x[self.slices["A1"]], n_r, n_c)
         A2 = ca.reshape(x[self.slices["A2"]], n_r, n_c)
-        self.ap = SymbolicApproximation(A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, data=self.data)
+        self.ap = SymbolicApproximation(A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, data=self.data,
+                                        chained=self.chained)
 
     def _objective(self) -> dict:
         """The objective, Eq. 30 squared, from the weighted residual vector (``residual``,
@@ -251,16 +286,47 @@ class _Builder:
         return blocks, scales
 
     def _gauge_and_order(self, blocks, scales) -> None:
-        """Append the gauge (balanced norms of each column of D and row of E) and, with
-        free roots, their ordering with the minimum relative gap."""
+        """Append the gauge (balanced norms of each column of D and row of E; with chained
+        roots the balanced gauge of each chain, :func:`~msopt.fit.lags.gauge_conditions`)
+        and, with free roots, their ordering: the minimum relative gap between roots
+        not chained, ``r_{l+1} <= r_l`` between chained ones (they may meet)."""
         ca, ap, m = self.ca, self.ap, self.m
-        gauge = ca.sum1(ap.D**2).T - ca.sum2(ap.E**2)
+        if self.chained.any():
+            gauge = self._chain_gauge()
+        else:
+            gauge = ca.sum1(ap.D**2).T - ca.sum2(ap.E**2)
         blocks.append((gauge, 0.0, 0.0, "gauge", True, "gauge"))
         scales.append(np.ones(m))
         if self.free and m > 1:
-            order = (1 + self.settings.gap()) * ap.R[: m - 1] - ap.R[1:]
+            ratio = ca.DM(np.where(self.chained, 1.0, 1.0 + self.settings.gap()))
+            order = ratio * ap.R[: m - 1] - ap.R[1:]
             blocks.append((order, 0.0, np.inf, "root order", False, "roots"))
             scales.append(np.ones(m - 1))
+
+    def _chain_gauge(self):
+        """``<G_k, E_c E_c^T - D_c^T D_c>`` per chain c and k (one row per root), with
+        the commutant basis ``G_k`` of the chain's block of R as expressions of R."""
+        from .lags import commutant_basis
+
+        ca, ap, m = self.ca, self.ap, self.m
+        n_r, n_c = self.n_r, self.n_c
+        # one scalar function of D, E and R, called on the variables
+        D, E, R = ca.SX.sym("D", n_r, m), ca.SX.sym("E", m, n_c), ca.SX.sym("R", m)
+        chain = np.concatenate([[0], np.cumsum(~self.chained)])
+        rows = []
+        for c in np.unique(chain):
+            idx = [int(i) for i in np.flatnonzero(chain == c)]
+            r = [R[i] for i in idx]
+            cc = [ca.sqrt(r[a] * r[a + 1]) for a in range(len(idx) - 1)]
+            G = commutant_basis(r, cc)
+            M = {(a, b): ca.dot(E[idx[a], :], E[idx[b], :]) - ca.dot(D[:, idx[a]], D[:, idx[b]])
+                 for a in range(len(idx)) for b in range(a, len(idx))}
+            for Gk in G:
+                rows.append(sum((Gk[a][b] * M[a, b] for a, b in M
+                                 if not (isinstance(Gk[a][b], float) and Gk[a][b] == 0.0)),
+                                ca.SX(0.0)))
+        f = ca.Function("chain_gauge", [D, E, R], [ca.vertcat(*rows)])
+        return f(ap.D, ap.E, ap.R)
 
     def _extra_rows(self, extras, parts, blocks, scales) -> None:
         """Append the blocks of the extra constraints (rows scaled by ``max(1, max |Q|)``);
@@ -482,21 +548,46 @@ class _Builder:
         D, E, R, *_ = self.unpack(x)
         W2 = np.concatenate([self.W, self.W], axis=0) ** 2  # (2 n_k, n_r, n_c)
         k = self.data.k
-        Phi2 = lag_basis(k, R) ** 2  # (2 n_k, m)
         Z2 = coefficient_basis(k) ** 2  # (2 n_k, 3)
         c = 2.0 / scale
-        hD = c * np.einsum("lij,lp,pj->ip", W2, Phi2, E**2, optimize=True)
-        hE = c * np.einsum("lij,lp,ip->pj", W2, Phi2, D**2, optimize=True)
         hA = c * np.einsum("lij,la->aij", W2, Z2, optimize=True)
-        hR = np.zeros(R.size)
-        if self.free:
-            dPhi2 = lag_basis_derivative(k, R) ** 2
-            hR = c * np.einsum("lij,lp,ip,pj->p", W2, dPhi2, D**2, E**2, optimize=True)
+        if self.chained.any():
+            hD, hE, hR = self._chained_scale(D, E, R, W2, c)
+        else:
+            Phi2 = lag_basis(k, R) ** 2  # (2 n_k, m)
+            hD = c * np.einsum("lij,lp,pj->ip", W2, Phi2, E**2, optimize=True)
+            hE = c * np.einsum("lij,lp,ip->pj", W2, Phi2, D**2, optimize=True)
+            hR = np.zeros(R.size)
+            if self.free:
+                dPhi2 = lag_basis_derivative(k, R) ** 2
+                hR = c * np.einsum("lij,lp,ip,pj->p", W2, dPhi2, D**2, E**2, optimize=True)
         h = self.pack(hD, hE, hR, hA[0], hA[1], hA[2])
         sigma = np.ones(self.n_x)
         ok = np.isfinite(h) & (h > 1e-300)
         sigma[ok] = np.exp2(np.round(-0.5 * np.log2(h[ok])))
         return sigma
+
+    def _chained_scale(self, D, E, R, W2, c):
+        """The Gauss-Newton diagonal of D, E and the roots for chained roots: the squared
+        derivatives of each term's residual rows, summed with the weights."""
+        basis = LagBasis(R, self.chained)
+        k = self.data.k
+        Phi = basis.rows(k)  # (L, n_f)
+        onep = np.eye(self.m)[basis.pf]  # (n_f, m): function -> its p
+        oneq = np.eye(self.m)[basis.qf]
+        dD = np.einsum("lf,fp,fj->lpj", Phi, onep, E[basis.qf])  # d res_ij / d D_ip
+        dE = np.einsum("lf,fq,if->liq", Phi, oneq, D[:, basis.pf])  # d res_ij / d E_qj
+        hD = c * np.einsum("lij,lpj->ip", W2, dD**2, optimize=True)
+        hE = c * np.einsum("lij,liq->qj", W2, dE**2, optimize=True)
+        hR = np.zeros(R.size)
+        if self.free:
+            dPhi = basis.rows_du(k) / R[basis.dep_l][None, :]  # by r, per dependency
+            onel = np.eye(self.m)[basis.dep_l]
+            f = basis.dep_f
+            dR = np.einsum("ld,dr,id,dj->lijr", dPhi, onel,
+                           D[:, basis.pf[f]], E[basis.qf[f]], optimize=True)
+            hR = c * np.einsum("lij,lijr->r", W2, dR**2, optimize=True)
+        return hD, hE, hR
 
     def pack(self, D, E, R, A0, A1, A2) -> np.ndarray:
         x = np.zeros(self.n_x)
@@ -613,11 +704,16 @@ def _start_roots(data, table, m, lo, hi, gap, rng):
     )
 
 
-def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -> list[str]:
+def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6,
+                  chained=None) -> list[str]:
     """For each free root (sorted nearest zero first), the constraints it sits on:
     ``"free"``, or any of ``"upper bound"`` (``r = hi``, nearest zero allowed),
     ``"lower bound"`` (``r = lo``), ``"gap to previous"``, ``"gap to next"`` (the
-    minimum relative gap to the neighbour), joined by ``" + "``; ``rtol`` relative.
+    minimum relative gap to the neighbour), and for chained neighbours
+    (:class:`~msopt.fit.lags.LagBasis`, no gap between them) ``"coalesced with
+    previous"`` / ``"coalesced with next"`` where they are equal, ``"chained to
+    previous"`` / ``"chained to next"`` where they are not; joined by ``" + "``;
+    ``rtol`` relative.
 
     Parameters
     ----------
@@ -626,17 +722,36 @@ def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -
     lo, hi : float
         Bounds of the free roots, ``lo <= r_p <= hi < 0``.
     gap : float
-        Minimum relative separation of neighbouring roots,
+        Minimum relative separation of neighbouring roots not chained,
         ``r_{p+1} <= (1 + gap) r_p`` (``NLPSettings.min_gap``).
     rtol : float
-        Relative tolerance within which a root counts as on a bound or a gap.
+        Relative tolerance within which a root counts as on a bound, a gap or equal to
+        its chained neighbour.
+    chained : array_like of bool, shape (m - 1,), optional
+        Chained neighbours (``FitResult.chained``). Default none.
 
     Returns
     -------
     list of str, length m
-        One entry per root, e.g. ``"free"`` or ``"upper bound + gap to next"``.
+        One entry per root, e.g. ``"free"``, ``"upper bound + gap to next"`` or
+        ``"lower bound + coalesced with previous"``.
     """
     r = np.asarray(roots, dtype=float)
+    ch = np.zeros(max(r.size - 1, 0), dtype=bool) if chained is None else \
+        np.asarray(chained, dtype=bool).ravel()
+    if ch.size != max(r.size - 1, 0):
+        raise ValueError(f"root_activity: chained must have {r.size - 1} entries, got "
+                         f"{ch.size}")
+
+    def pair(lv: int, side: str) -> str | None:
+        a, b = r[lv], r[lv + 1]
+        if ch[lv]:
+            word = "coalesced with" if abs(b - a) <= rtol * abs(b) else "chained to"
+            return f"{word} {side}"
+        if abs(b - (1 + gap) * a) <= rtol * abs(b):
+            return f"gap to {side}"
+        return None
+
     out = []
     for p, x in enumerate(r):
         on = []
@@ -644,11 +759,11 @@ def root_activity(roots, lo: float, hi: float, gap: float, rtol: float = 1e-6) -
             on.append("upper bound")
         if abs(x - lo) <= rtol * abs(lo):
             on.append("lower bound")
-        if p > 0 and abs(x - (1 + gap) * r[p - 1]) <= rtol * abs(x):
-            on.append("gap to previous")
-        if p < r.size - 1 and abs(r[p + 1] - (1 + gap) * x) <= rtol * abs(r[p + 1]):
-            on.append("gap to next")
-        out.append(" + ".join(on) or "free")
+        if p > 0:
+            on.append(pair(p - 1, "previous"))
+        if p < r.size - 1:
+            on.append(pair(p, "next"))
+        out.append(" + ".join(x for x in on if x) or "free")
     return out
 
 
@@ -815,6 +930,7 @@ class _Candidate:
     start: int  # index of the start
     projected: bool  # Ipopt started at a projected optimum
     warm_start_eps: float
+    builder: _Builder | None = None  # the NLP of the point (its chains)
     fell_back: bool = False  # the warm start is kept because Ipopt did not converge
     ipopt_eps: float | None = None  # Ipopt's eps_t where the warm start is kept instead
 
@@ -972,24 +1088,47 @@ def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots
                  warm_start, phase=None) -> tuple[StartRecord, _Candidate]:
     """One start: its warm start, refined by variable projection (continued into the
     linear extra constraints), then Ipopt from there; its record and its candidate;
-    ``phase(name)`` as each begins."""
+    ``phase(name)`` as each begins. Where the projection ends with chained roots, Ipopt
+    runs in their basis first; if it cannot confirm that point, on the projection's
+    diagonal point as well (the first point Ipopt confirms is kept, else the better)."""
     phase = phase or (lambda name: None)
     ts = time.perf_counter()
     p, settings = problem, problem.settings
-    feas_tol = p.feas_tol
     phase("warm start")
     ws = _warm_start_of(p, roots, warm_start)
-    at_optimum = False
+    none = np.zeros(max(p.m - 1, 0), dtype=bool)
+    points = [(ws, False, none)]
     if settings.varpro_max_iter:
         phase("projection")
-        ws, at_optimum = _projected(p.data, p.table, p.W, ws, settings.varpro_max_iter,
-                                    p.root_box, linear)
+        points = _projected(p.data, p.table, p.W, ws, settings.varpro_max_iter, p.root_box,
+                            linear)
+    best = None
+    for point, at_optimum, chained in points:
         # a Custom constraint is not in the projection: its point is no optimum
-        at_optimum = at_optimum and builder.structured
+        at_optimum = at_optimum and not builder.custom
+        # Ipopt in the basis of the chains the projection ended in
+        nlp = builder.with_chains(chained)
+        phase("Ipopt")
+        rec, cand = _certify(p, nlp, point, at_optimum, index, roots, ts)
+        if nlp.chained.any():
+            log.info("start %d: Ipopt in the chained basis %s: %s, eps %.6g", index,
+                     nlp.chained.astype(int).tolist(), rec.status, cand.eps_total)
+        if best is None or (cand.converged and not best[1].converged) or (
+                cand.converged == best[1].converged and _better(cand, best[1])):
+            best = (rec, cand)
+        if cand.converged:
+            break
+    return best
+
+
+def _certify(p: _Problem, builder: _Builder, ws, at_optimum: bool, index: int, roots,
+             ts: float) -> tuple[StartRecord, _Candidate]:
+    """Ipopt from the start's point ``ws``: the start's record and its candidate (Ipopt's
+    point, polished, or the point itself where that is feasible and better)."""
+    feas_tol = p.feas_tol
     x0 = builder.pack(ws.D, ws.E, ws.R, ws.A0, ws.A1, ws.A2)
     ws_viol, ws_extra_v = builder.violations(x0)
     ws_feasible = ws_viol <= feas_tol
-    phase("Ipopt")
     x, stats = _ipopt(builder, x0, max(ws.eps_total**2, p.scale_floor), at_optimum)
     viol, extra_v = builder.violations(x)
     eps = float(np.sqrt(max(float(builder.obj_fun(x)), 0.0)))
@@ -1013,6 +1152,7 @@ def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots
         x=x, eps_total=eps, converged=converged, feasible=feasible, violation=viol,
         extra_violations=extra_v, status=status, iterations=int(stats.get("iter_count", 0)),
         start=index, projected=at_optimum, warm_start_eps=float(ws.eps_total),
+        builder=builder,
     )
     # the warm start is a candidate too: the result is never worse than it
     if ws_feasible and (not feasible or eps > ws.eps_total):
@@ -1112,10 +1252,15 @@ def _result(problem: _Problem, builder: _Builder, best: _Candidate, records, msg
     """The fit result at the best candidate, in the balanced gauge with its roots sorted
     nearest zero first."""
     p = problem
+    builder = best.builder or builder
     D, E, R, A0, A1, A2 = builder.unpack(best.x)
-    D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
-    order = np.argsort(-R, kind="stable")
-    D, E, R = D[:, order], E[order], R[order]
+    chained = builder.chained
+    if chained.any():  # sorted by the order constraints; balanced per chain
+        D, E = balance(LagBasis(R, chained), D, E)
+    else:
+        D, E = _rebalance(D, E)  # report the balanced gauge (the products are unchanged)
+        order = np.argsort(-R, kind="stable")
+        D, E, R = D[:, order], E[order], R[order]
     ipopt = SolverStats(
         status=str(best.status), iterations=int(best.iterations),
         objective=float(best.eps_total) ** 2, constraint_violation=float(best.violation),
@@ -1129,7 +1274,8 @@ def _result(problem: _Problem, builder: _Builder, best: _Candidate, records, msg
         status=best.status, solver_status=best.status, ipopt=ipopt, starts=records,
         extra_violations=best.extra_violations, warm_start_eps=float(best.warm_start_eps),
         free_roots=bool(free), best_start=int(best.start),
-        root_activity=root_activity(R, p.lo, p.hi, gap) if free else [],
+        root_activity=root_activity(R, p.lo, p.hi, gap, chained=chained) if free else [],
+        chained=chained,
         root_bounds=(p.lo, p.hi) if free else None,
         min_gap=float(gap) if free else None,
     )
@@ -1150,15 +1296,25 @@ class _Point(NamedTuple):
 
 def _projected(data, table, W, ws, max_iter, free=None, linear=None):
     """The ALS warm start refined by variable projection (:mod:`msopt.fit.varpro`), over
-    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots, with the
-    ``linear`` extra constraints (a :class:`~msopt.fit._rowcon.RowConstraints`) met
-    exactly;
+    E at its roots or, with ``free = (lo, hi, gap)``, over E and the roots
+    (:func:`_free_projection`: chains where roots meet), with the ``linear`` extra
+    constraints (a :class:`~msopt.fit._rowcon.RowConstraints`) met exactly (diagonal R);
     without them then one ALS cycle (which never raises eps_t); the ALS result where the
     projection does not improve on it or cannot start. Also whether the projection
     stopped before its step cap (the start is then an optimum of the same problem, and
-    Ipopt is started as from one)."""
+    Ipopt is started as from one) and the chained neighbours of the point's roots: a
+    list of such ``(point, stopped, chained)``, the preferred first."""
+    none = np.zeros(max(ws.R.size - 1, 0), dtype=bool)
     if linear is not None:
-        return _projected_constrained(data, table, W, ws, max_iter, free, linear)
+        return [(*_projected_constrained(data, table, W, ws, max_iter, free, linear), none)]
+    if free is not None:
+        return _free_projection(data, table, W, ws, max_iter, free)
+    return [(*_projected_diagonal(data, table, W, ws, max_iter, None), none)]
+
+
+def _projected_diagonal(data, table, W, ws, max_iter, free=None):
+    """:func:`_projected` with a diagonal R (no chains, no extra constraints): the point
+    and whether the projection stopped before its cap."""
     R = ws.R
     try:
         if free is None:
@@ -1182,6 +1338,87 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=None):
                        D0=_rebalance(D, E)[0], max_cycles=1, rtol=0.0), stopped
 
 
+# chains of at most this many roots: each run of roots left on the gap is cut into
+# chains this long from the root nearest zero (a chain of n roots has n (n + 1) / 2 lag
+# functions, and the projection's cost grows with them; on HA145B m = 6 and 8, whole
+# runs as chains reached points Ipopt could not confirm or higher ones)
+CHAIN_MAX = 4
+# fixed-root projection steps that fit E to the merged chains before the roots are free
+CHAIN_START_STEPS = 100
+# cap on the chained projection's steps (HA145B m = 4 to 8 converge in 40 to 210); a
+# point at the cap is no optimum, and Ipopt crawls from one in the chained basis, so
+# the diagonal point is certified instead
+CHAIN_STEPS = 300
+
+
+def _runs(pairs: np.ndarray, longest: int) -> np.ndarray:
+    """``pairs`` (neighbours to chain) with each run of consecutive ones cut into chains
+    of at most ``longest`` roots, from the root nearest zero."""
+    out = np.asarray(pairs, dtype=bool).copy()
+    n = 1
+    for lv in range(out.size):
+        n = n + 1 if out[lv] else 1
+        if n > longest:
+            out[lv], n = False, 1
+    return out
+
+
+def _at_gap(R, gap: float, rtol: float = 1e-6) -> np.ndarray:
+    """Neighbours ``l, l + 1`` of sorted roots that sit on the minimum relative gap."""
+    R = np.asarray(R, dtype=float)
+    return np.abs(R[1:] - (1 + gap) * R[:-1]) <= rtol * np.abs(R[1:])
+
+
+def _free_projection(data, table, W, ws, max_iter, free):
+    """The free-root projection: with a diagonal R at the minimum gap (a safeguard);
+    where roots end on that gap (but not every root in one gap chain), each run of them
+    cut into chains of at most :data:`CHAIN_MAX` roots, each merged into one Jordan
+    block (chained roots at their geometric mean, :class:`~msopt.fit.lags.LagBasis`),
+    E fitted there at fixed roots and the projection continued with the chained roots
+    free to part again or stay together (no gap between them). The chained point is
+    kept where it lowers eps_t and its projection converges within
+    :data:`CHAIN_STEPS`. Returns the points (the chained one first, then the diagonal one),
+    each with whether its projection stopped before its cap and its chains."""
+    lo, hi, gap = free
+    pt, stopped = _projected_diagonal(data, table, W, ws, max_iter, free)
+    m = pt.R.size
+    none = np.zeros(max(m - 1, 0), dtype=bool)
+    on_gap = _at_gap(pt.R, gap) if m > 1 else none
+    diagonal = [(pt, stopped, none)]
+    if not on_gap.any() or on_gap.all():
+        # every root pressed into one gap chain (the fighter, the transport): its chains
+        # press against each other at the gap between them and the chained projection
+        # crawls (README "Roots that coalesce"), so the diagonal optimum is kept
+        return diagonal
+    ch = _runs(on_gap, CHAIN_MAX)
+    basis, D, E = LagBasis(pt.R), pt.D, pt.E
+    for lv in np.flatnonzero(ch):  # the same approximation with the runs chained
+        basis, T = basis.with_chain(int(lv))
+        E, D = T @ E, np.linalg.solve(T.T, D.T).T
+    D, E = balance(basis, D, E)
+    R = pt.R.copy()
+    for c in np.unique(basis.chain):  # each run merged at its geometric mean
+        idx = np.flatnonzero(basis.chain == c)
+        R[idx] = -np.exp(np.mean(np.log(-pt.R[idx])))
+    try:
+        _, E, _, _, _, _ = refine_lags(build_term_system(data, table, W, LagBasis(R, ch)), E,
+                                       max_iter=min(max_iter, CHAIN_START_STEPS))
+        cap = min(max_iter, CHAIN_STEPS)
+        D, E, R, eps, steps, ch = refine_lags_and_roots(
+            data, table, W, R, E, bounds=(lo, hi), gap=gap, max_iter=cap, chained=ch)
+    except ValueError as exc:
+        log.info("chained projection cannot start (%s)", exc)
+        return diagonal
+    log.info("chained projection: %d steps, eps %.6g -> %.6g", steps, pt.eps_total, eps)
+    if not eps < pt.eps_total or steps >= cap:
+        return diagonal
+    basis = LagBasis(R, ch)
+    D, E = balance(basis, D, E)
+    A0, A1, A2, eps = projected_coefficients(data, table, W, basis, D, E)
+    return [(_Point(D, E, R, A0, A1, A2, eps), True, ch.copy()),
+            *diagonal]
+
+
 def _projected_constrained(data, table, W, ws, max_iter, free, rc):
     """:func:`_projected` with linear extra constraints, met exactly at every step: the
     projection without them first, then its optimum continued into the constraints (a
@@ -1191,7 +1428,7 @@ def _projected_constrained(data, table, W, ws, max_iter, free, rc):
     search; README "Flutter-preserving fits" has the figures). The ALS point, which does
     not meet the constraints, is returned when the continuation cannot start (e.g. more
     exact constraints on a row than lag states)."""
-    free_ws, _ = _projected(data, table, W, ws, max_iter, free)
+    free_ws, _ = _projected_diagonal(data, table, W, ws, max_iter, free)
     a = _constrained_from(data, table, W, free_ws.R, free_ws.E, free, rc, max_iter)
     if a is None:
         return ws, False
@@ -1232,9 +1469,17 @@ def _polish(builder, data, table, W, x):
     """The point with Ipopt's D, E, R (balanced gauge) and the coefficients A0-A2 of the
     term-by-term least squares that meet the table constraints exactly; its eps_t."""
     D, E, R, *_ = builder.unpack(x)
-    D, E = _rebalance(D, E)
-    sysR = build_term_system(data, table, W, R)
-    v = D[:, None, :] * E.T[None, :, :]
+    if builder.chained.any():
+        if not np.all(R[1:][builder.chained] <= R[:-1][builder.chained]) or (R >= 0).any():
+            return x, np.inf  # Ipopt's point breaks the chains' order: nothing to polish
+        basis = LagBasis(R, builder.chained)
+        D, E = balance(basis, D, E)
+        sysR = build_term_system(data, table, W, basis)
+        v = basis.lag_coefficients(D, E)
+    else:
+        D, E = _rebalance(D, E)
+        sysR = build_term_system(data, table, W, R)
+        v = D[:, None, :] * E.T[None, :, :]
     a = sysR.coefficients(v)
     return builder.pack(D, E, R, a[..., 0], a[..., 1], a[..., 2]), sysR.eps_total(v)
 
