@@ -42,6 +42,7 @@ from .approximation import FitResult, finish_result
 from .ase import ASEModel, ase_model
 from .constraints import ConstraintTable
 from .fit.family import FamilyFit
+from .fit.varpro import projected_coefficients
 from .flight import FlightCondition
 from .weights import make_weights
 
@@ -259,10 +260,10 @@ class ModelFamily:
                              f"{self.kind!r}")
         f0 = self.fit.fits[0]
         for mach, f in zip(self.fit.machs, self.fit.fits, strict=True):
-            if not (np.array_equal(f.R, f0.R) and np.array_equal(f.E, f0.E)):
-                raise ValueError(f"ModelFamily: the fit at Mach {mach:g} has other roots or "
-                                 f"another E than the one at Mach {self.fit.machs[0]:g}: "
-                                 f"not a family with shared lag states")
+            if not (np.array_equal(f.R, f0.R) and np.shape(f.E) == np.shape(f0.E)):
+                raise ValueError(f"ModelFamily: the fit at Mach {mach:g} has other roots "
+                                 f"than the one at Mach {self.fit.machs[0]:g}: not a family "
+                                 f"with shared lag states")
 
     @property
     def machs(self) -> np.ndarray:
@@ -313,9 +314,14 @@ class ModelFamily:
                                 kg_index=t0.kg_index, a2_zero=t0.a2_zero,
                                 rigid_change=t0.rigid_change, **targets)
         W = make_weights(data, f0.weighting)[0]  # the family's weighting, of this table
+        D, E = mix("D"), mix("E")
+        if all(np.array_equal(f.E, f0.E) for f in fits):
+            A = (mix("A0"), mix("A1"), mix("A2"))
+        else:  # E per Mach number: the coefficients that meet this table's constraints
+            A = projected_coefficients(data, table, W, f0.R, D, E)[:3]
         return finish_result(
-            data=data, table=table, W=W, weighting=f0.weighting, A0=mix("A0"), A1=mix("A1"),
-            A2=mix("A2"), D=mix("D"), E=f0.E, R=f0.R, roots=f0.roots, method="family",
+            data=data, table=table, W=W, weighting=f0.weighting, A0=A[0], A1=A[1],
+            A2=A[2], D=D, E=E, R=f0.R, roots=f0.roots, method="family",
             history=[], success=bool(self.fit.success),
             message=f"interpolated ({self.kind}) between the fitted Mach numbers "
                     f"{self.machs.tolist()}",

@@ -1,7 +1,7 @@
 """One minimum-state fit over the tables of a configuration at several Mach numbers.
 
-The roots R and the lag matrix E are shared by every Mach number, D and A0, A1, A2 are
-the Mach number's own:
+The roots R are shared by every Mach number; by default (``share="E"``) the lag matrix E
+too, with D and A0, A1, A2 the Mach number's own:
 
 .. math::
 
@@ -20,11 +20,15 @@ number resolved against its own table (k = 0, k_f, k_g, A2 = 0 and the rigid-bod
 kinematics) and normalization weights per Mach number (Eq. 31); its objective is the sum
 of the Mach numbers' eps_t^2.
 
-Sharing the roots alone (E per Mach number) was measured too and is not offered
-(README, "Tables at several Mach numbers"): on the transport at m = 8 its eps_t per Mach
-is 0.98-1.24 times that of independent fits against 1.08-1.98 with E shared, but a
-shared E with 12 roots is below the independent m = 8 fits at every Mach number, and only
-a shared E makes the model between Mach numbers the interpolation of the fitted ones.
+With ``share="roots"`` only R is shared and every Mach number has its own D and E
+(``D_M (s I - R)^{-1} E_M``): the warm start is each table's ALS fit at common roots,
+refined by the variable projection over the shared roots and every table's E
+(:func:`~msopt.fit.varpro.refine_shared_roots`), and Ipopt confirms it on one CasADi NLP,
+that of the block-diagonal stack ``blockdiag(Q_M1, Q_M2, ...)`` (its blocks off the
+diagonal unweighted and unconstrained in D and E). The models still have the same states
+(the lag states of the same roots), with E interpolated too (:mod:`msopt.family`). On the
+transport at m = 8 it errs 0.98-1.24 times as much as independent fits against 1.08-1.98
+with E shared (README, "Tables at several Mach numbers").
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -49,11 +54,15 @@ from ..approximation import (
 from ..constraints import Constraints
 from ..mach import MachTables
 from ..weights import PhysicalWeighting, make_weights
-from ._stack import RowStack, stack_constraints
+from ._common import pick_roots
+from ._stack import RowStack, block_diagonal, stack_constraints
+from ._terms import build_term_system
+from .als import _rebalance, fit_als
 from .custom import PreserveFlutter, linear_rows_of
 from .linear import LinearRows
-from .nlp import fit_nlp
+from .nlp import default_root_bounds, fit_nlp, initial_free_roots
 from .settings import NLPSettings
+from .varpro import projected_coefficients, refine_lags, refine_shared_roots
 
 __all__ = ["FamilyFit", "fit_family", "family_tables", "family_inputs"]
 
@@ -96,7 +105,7 @@ def family_tables(source) -> tuple[MachTables, Constraints | None]:
 
 @dataclass(frozen=True, eq=False)
 class FamilyFit:
-    """A minimum-state fit of tables at several Mach numbers with shared roots and E.
+    """A minimum-state fit of tables at several Mach numbers with shared roots (and E).
 
     Parameters
     ----------
@@ -104,9 +113,12 @@ class FamilyFit:
         The Mach numbers, increasing.
     fits : tuple of FitResult
         One per Mach number: that table's approximation (its ``D``, ``A0``-``A2``, the
-        shared ``E`` and ``R``), errors, constraints and table; everything that takes a
+        shared ``R`` and the shared ``E`` or, with ``share="roots"``, its own), errors,
+        constraints and table; everything that takes a
         :class:`~msopt.approximation.FitResult` takes it (``evaluate``, the ASE model,
-        flutter, ``save``). The D/E gauge is the family's (common to every Mach number).
+        flutter, ``save``). The D/E gauge is the family's (common to every Mach number;
+        with E per Mach number balanced per root and with the signs of the previous
+        Mach number).
     roots : ndarray, shape (m,)
         The shared roots, nearest zero first.
     success : bool
@@ -129,6 +141,8 @@ class FamilyFit:
         Wall time of the fit, seconds.
     tables : MachTables, optional
         The tables fitted (their ``Q`` are in ``fits``' ``data`` too).
+    share : {"E", "roots"}
+        What the Mach numbers share: the roots and E (``"E"``) or the roots alone.
     """
 
     machs: np.ndarray
@@ -144,6 +158,7 @@ class FamilyFit:
     weighting: str
     time_s: float
     tables: MachTables | None = field(default=None, repr=False)
+    share: str = "E"
 
     @property
     def eps_per_mach(self) -> np.ndarray:
@@ -189,7 +204,8 @@ class FamilyFit:
             "eps_per_mach": self.eps_per_mach.tolist(), "eps_total": float(self.eps_total),
             "max_constraint_violation": [float(f.max_constraint_violation)
                                          for f in self.fits],
-            "weighting": self.weighting, "success": bool(self.success),
+            "weighting": self.weighting, "share": self.share,
+            "success": bool(self.success),
             "message": self.message, "warm_start_eps": float(self.warm_start_eps),
             "solver": None if self.solver is None else self.solver.to_dict(),
             "starts": [s.to_dict() for s in self.starts], "time_s": float(self.time_s),
@@ -253,7 +269,8 @@ class FamilyFit:
                    starts=tuple(StartRecord(**s) for s in meta["starts"]),
                    warm_start_eps=meta["warm_start_eps"],
                    root_activity=tuple(meta["root_activity"]), weighting=meta["weighting"],
-                   time_s=meta["time_s"], tables=MachTables([f.data for f in fits]))
+                   time_s=meta["time_s"], tables=MachTables([f.data for f in fits]),
+                   share=meta.get("share", "E"))
 
 
 def family_inputs(source, constraints=None, weighting="normalized"):
@@ -315,9 +332,10 @@ def fit_family(
     extra=None,
     settings: NLPSettings | None = None,
     callback=None,
+    share: str = "E",
 ) -> FamilyFit:
-    """Fit every Mach number's table with shared roots and lag matrix E (module
-    docstring).
+    """Fit every Mach number's table with shared roots and lag matrix E, or shared roots
+    alone (module docstring).
 
     Parameters
     ----------
@@ -352,6 +370,10 @@ def fit_family(
         Solver settings (the same as for one table).
     callback : callable, optional
         Called after each start as ``callback(i, n_starts, record)``.
+    share : {"E", "roots"}
+        What the Mach numbers share besides the roots: ``"E"`` (default; D per Mach
+        number, the row-wise stack) or nothing, ``"roots"`` (D and E per Mach number,
+        the block-diagonal stack; one start, no ``extra``).
 
     Returns
     -------
@@ -361,32 +383,124 @@ def fit_family(
     ------
     ValueError
         Tables without a family, physical or user weighting, ``extra`` not one sequence
-        per Mach number, and the errors of :func:`~msopt.fit.fit_nlp` (roots, bounds,
+        per Mach number, an unknown ``share``, ``share="roots"`` with ``starts > 1`` or
+        ``extra``, and the errors of :func:`~msopt.fit.fit_nlp` (roots, bounds,
         too many roots for the data, bad extra constraints).
     TypeError
         ``tables``, ``constraints`` or an extra constraint of the wrong type.
     """
     t0 = time.perf_counter()
+    if share not in ("E", "roots"):
+        raise ValueError(f"family fit: share must be 'E' (roots and E shared) or 'roots' "
+                         f"(roots alone), got {share!r}")
     fam, cons, wname = family_inputs(tables, constraints, weighting)
     members = list(fam)
     ctabs = [cons.resolve(t) for t in members]
     Ws = [make_weights(t, wname)[0] for t in members]
     names = [f"M{t.mach:g}" for t in members]
-    stack = RowStack.of(members, names)
-    rows = _member_rows(extra, members, ctabs, names, stack)
-    res = fit_nlp(stack, lags=lags, roots=roots, constraints=stack_constraints(ctabs),
-                  weighting=np.concatenate(Ws, axis=1), free_roots=free_roots,
-                  root_bounds=root_bounds, starts=starts, seed=seed, extra=rows,
-                  settings=settings, callback=callback)
-    fits = tuple(_member(res, stack.rows(t), members[t], ctabs[t], Ws[t], wname,
-                         f"{names[t]}: ") for t in range(len(members)))
+    options = {"lags": lags, "roots": roots, "free_roots": free_roots,
+               "root_bounds": root_bounds, "starts": starts, "seed": seed,
+               "settings": settings, "callback": callback}
+    if share == "roots":
+        if starts != 1 or extra is not None:
+            raise ValueError(f"family fit: share='roots' takes one start and no extra "
+                             f"constraints (got starts = {starts!r}, extra = "
+                             f"{'given' if extra is not None else None}); use share='E'")
+        stack, res = _fit_roots_only(members, ctabs, Ws, names, options)
+        cols = [stack.cols(t) for t in range(len(members))]
+    else:
+        stack = RowStack.of(members, names)
+        rows = _member_rows(extra, members, ctabs, names, stack)
+        res = fit_nlp(stack, constraints=stack_constraints(ctabs),
+                      weighting=np.concatenate(Ws, axis=1), extra=rows, **options)
+        cols = [slice(None)] * len(members)
+    fits = _aligned(tuple(
+        _member(res, stack.rows(t), cols[t], members[t], ctabs[t], Ws[t], wname,
+                f"{names[t]}: ") for t in range(len(members))))
+    return _family_of(fam, fits, res, wname, share, t0)
+
+
+def _family_of(fam, fits, res, wname: str, share: str, t0: float) -> FamilyFit:
+    """The family fit of the members' fits and the stacked fit's records."""
     return FamilyFit(machs=fam.machs, fits=fits, roots=np.asarray(res.roots, dtype=float),
                      success=bool(res.success), message=str(res.message),
                      eps_total=float(res.eps_total), solver=res.get("ipopt"),
                      starts=tuple(res.get("starts", ())),
                      warm_start_eps=float(res.warm_start_eps),
                      root_activity=tuple(res.get("root_activity", ())), weighting=wname,
-                     time_s=time.perf_counter() - t0, tables=fam)
+                     time_s=time.perf_counter() - t0, tables=fam, share=share)
+
+
+def _fit_roots_only(members, ctabs, Ws, names, options):
+    """The fit with shared roots alone: each table's ALS fit at common roots, refined by
+    the variable projection over the shared roots and every table's E, then Ipopt on the
+    block-diagonal stack from there. Returns the stack and the stack's result."""
+    settings = options["settings"] or NLPSettings()
+    gap = settings.gap()
+    first = members[0]
+    R = pick_roots(first, options["roots"], options["lags"])
+    free = bool(options["free_roots"])
+    lo, hi = (options["root_bounds"] if options["root_bounds"] is not None
+              else default_root_bounds(first, ctabs[0]))
+    if free and options["roots"] is None and lo < hi < 0:
+        R = initial_free_roots(first, R.size, lo, hi, gap)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        als = [fit_als(d, roots=R, constraints=c, weighting=W,
+                       max_cycles=settings.warm_start_cycles, rtol=1e-10)
+               for d, c, W in zip(members, ctabs, Ws, strict=True)]
+    D, E = [f.D for f in als], [f.E for f in als]
+    if settings.varpro_max_iter:
+        if free:
+            pr = refine_shared_roots(list(zip(members, ctabs, Ws, strict=True)), R, E,
+                                     bounds=(lo, hi), gap=gap,
+                                     max_iter=settings.varpro_max_iter)
+            D, E, R = pr.D, pr.E, _on_gap(pr.R, lo, gap)
+        else:
+            proj = [refine_lags(build_term_system(d, c, W, R), e,
+                                max_iter=settings.varpro_max_iter)
+                    for d, c, W, e in zip(members, ctabs, Ws, E, strict=True)]
+            D, E = [x.D for x in proj], [x.E for x in proj]
+    pairs = [_rebalance(d, e) for d, e in zip(D, E, strict=True)]
+    stack, table, W = block_diagonal(members, ctabs, Ws, names)
+    Ds, Es = np.concatenate([d for d, _ in pairs]), np.concatenate([e for _, e in pairs], 1)
+    A0, A1, A2, _ = projected_coefficients(stack, table, W, R, Ds, Es)
+    warm = finish_result(data=stack, table=table, W=W, weighting="user", A0=A0, A1=A1,
+                         A2=A2, D=Ds, E=Es, R=R, roots=R, method="vp", history=[],
+                         success=True, message="", nit=0, time_s=0.0)
+    res = fit_nlp(stack, roots=R, constraints=table, weighting=W, free_roots=free,
+                  root_bounds=options["root_bounds"], warm_start=warm, settings=settings,
+                  callback=options["callback"])
+    return stack, res
+
+
+def _on_gap(R: np.ndarray, lo: float, gap: float) -> np.ndarray:
+    """Roots of the projection (on their gap constraints to round-off) moved onto them
+    exactly, as :func:`~msopt.fit.fit_nlp` checks its first roots."""
+    R = np.array(R, dtype=float)
+    for q in range(1, R.size):
+        R[q] = max(min(R[q], (1 + gap) * R[q - 1]), lo)
+    return R
+
+
+def _aligned(fits: tuple) -> tuple:
+    """The fits with each Mach number's D/E gauge balanced (equal norms of D's column and
+    E's row per root) and its signs those nearest the previous Mach number's, so that D
+    and E vary smoothly with the Mach number (the products, hence the fits, unchanged);
+    fits that share E are returned as they are."""
+    if all(np.array_equal(f.E, fits[0].E) for f in fits):
+        return fits
+    out = []
+    for f in fits:
+        D, E = _rebalance(np.asarray(f.D), np.asarray(f.E))
+        if out:
+            Dp, Ep = np.asarray(out[-1].D), np.asarray(out[-1].E)
+            sign = np.where((D * Dp).sum(axis=0) + (E * Ep).sum(axis=1) < 0, -1.0, 1.0)
+            D, E = D * sign, E * sign[:, None]
+        g = FitResult(f)
+        g.update(D=D, E=E)
+        out.append(g)
+    return tuple(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -424,18 +538,20 @@ def _member_rows(extra, members, ctabs, names, stack: RowStack) -> list:
     return out
 
 
-def _member(res: FitResult, rows: slice, data, table, W, wname: str,
+def _member(res: FitResult, rows: slice, cols: slice, data, table, W, wname: str,
             prefix: str) -> FitResult:
-    """One Mach number's result: its rows of D and A0-A2 of the stacked fit, the shared E
-    and R, its errors against its own table and weights, the violations of its own extra
-    constraints (named ``prefix`` + name in the stacked fit)."""
+    """One Mach number's result: its rows of D, its columns of E and its block of A0-A2 of
+    the stacked fit, the shared R, its errors against its own table and weights, the
+    violations of its own extra constraints (named ``prefix`` + name in the stacked
+    fit)."""
     keep = ("solver_status", "ipopt", "starts", "warm_start_eps", "free_roots", "best_start",
             "root_activity", "root_bounds", "min_gap")
     extra_v = {k[len(prefix):]: v for k, v in res.get("extra_violations", {}).items()
                if k.startswith(prefix)}
     return finish_result(
-        data=data, table=table, W=W, weighting=wname, A0=res.A0[rows], A1=res.A1[rows],
-        A2=res.A2[rows], D=res.D[rows], E=res.E, R=res.R, roots=res.roots, method="nlp",
+        data=data, table=table, W=W, weighting=wname, A0=res.A0[rows, cols],
+        A1=res.A1[rows, cols], A2=res.A2[rows, cols], D=res.D[rows], E=res.E[:, cols],
+        R=res.R, roots=res.roots, method="nlp",
         history=[], success=res.success, message=res.message, nit=res.nit,
         time_s=res.time_s, status=res.status, extra_violations=extra_v,
         **{k: res[k] for k in keep if k in res})
