@@ -1,9 +1,11 @@
 """Family fit benchmark (not a unit test): the transport at several Mach numbers, one fit
-with shared roots and E against independent fits of each table; prints figures.
+with shared roots and E, or shared roots alone, against independent fits of each table;
+prints figures.
 
-(a) eps_t per Mach number of the family fit (shared R and E) against independent
-    free-root fits of each table at the same m (target: within 1.2 times), and the
-    family at more roots against the independent fits at m = 8; lag states and times;
+(a) eps_t per Mach number of the family fit (``--share E``: shared R and E; ``roots``:
+    shared R, D and E per table) against independent free-root fits of each table at
+    the same m (target: within 1.2 times), and the family at more roots against the
+    independent fits at the fewest; lag states and times;
 (b) state-space flutter of each Mach number's model (family and independent) against p-k
     on its table over the problem's density and speed sweep (target: within 0.5 %);
 (c) the family's model at Mach numbers that were not fitted (0.75 and 0.85) against p-k on
@@ -21,15 +23,14 @@ The tables: the transport's ``Problem.tables`` when cached (the problem's table 
 the Mach numbers 0.75 and 0.85 there are the check tables, the others are fitted. A check
 table that is missing is computed (``problems.transport.generalized_forces``, about 6 s).
 
-Run: ``python benchmarks/bench_family.py [--tables FILE] [--lags 8,12] [--fit-machs
-0.5,0.6,0.7,0.8,0.9] [--roots-only] [--jobs N]``.
+Run: ``python benchmarks/bench_family.py [--tables FILE] [--lags 6,8,10] [--fit-machs
+0.5,0.6,0.7,0.8,0.9] [--share E,roots] [--no-preserving] [--jobs N]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-import warnings
 
 import numpy as np
 
@@ -58,14 +59,15 @@ def tables_of(path, fit_machs):
     return p, fit, check
 
 
-def bench_ab(p, tables, lags, jobs):
+def bench_ab(p, tables, lags, jobs, share):
     from msopt.compare import FlutterCheck, compare_family
 
+    what = "shared R and E" if share == "E" else "shared R, D and E per table"
     print(f"(a, b) transport, Mach {', '.join(f'{m:g}' for m in tables.machs)}, "
-          f"m = {lags}: family (shared R and E) against independent free-root fits")
+          f"m = {lags}: family ({what}) against independent free-root fits")
     t0 = time.perf_counter()
     res = compare_family(tables, lags=lags, constraints=p.constraints, jobs=jobs,
-                         flutter=FlutterCheck(p.structure, p.sweep))
+                         flutter=FlutterCheck(p.structure, p.sweep), share=share)
     print(f"  wall time {time.perf_counter() - t0:.1f} s (p-k baselines included)")
     for m in lags:
         fam = res.row(m, "family", tables.machs[0])
@@ -90,7 +92,7 @@ def bench_ab(p, tables, lags, jobs):
     return res
 
 
-def bench_c(p, tables, check, lags, indep):
+def bench_c(p, tables, check, lags, indep, share, preserving):
     from msopt.family import ModelFamily
     from msopt.fit import PreserveFlutter, fit_family
     from msopt.flutter import pk_flutter, statespace_flutter
@@ -107,11 +109,14 @@ def bench_c(p, tables, check, lags, indep):
               f"(MachTables.at) {100 * (pk_i.speed / ref.speed - 1):+.4f} % / "
               f"{100 * (pk_i.frequency_rad_s / ref.frequency_rad_s - 1):+.4f} %")
     pks = [pk_flutter(t, p.structure, sweep=p.sweep) for t in tables]
+    runs = [(f"family (share={share})", None)]
+    if preserving and share == "E":
+        runs.append(("preserving", [[PreserveFlutter(r)] for r in pks]))
     for m in lags:
-        for name, extra in (("family", None),
-                            ("preserving", [[PreserveFlutter(r)] for r in pks])):
+        for name, extra in runs:
             t0 = time.perf_counter()
-            fam = fit_family(tables, lags=m, constraints=p.constraints, extra=extra)
+            fam = fit_family(tables, lags=m, constraints=p.constraints, extra=extra,
+                             share=share)
             mf = ModelFamily(fam, p.structure)
             print(f"  m = {m}, {name}: fit {time.perf_counter() - t0:.1f} s, "
                   f"{fam.solver.status if fam.solver else fam.message}")
@@ -133,54 +138,25 @@ def bench_c(p, tables, check, lags, indep):
                       f"(flutter_at {time.perf_counter() - t1:.2f} s)")
 
 
-def bench_d(p, tables, lags, indep):
-    from threadpoolctl import threadpool_limits
-
-    from msopt.fit import default_root_bounds, fit_als
-    from msopt.fit.nlp import initial_free_roots
-    from msopt.fit.settings import DEFAULT_GAP
-    from msopt.fit.varpro import refine_shared_roots
-    from msopt.weights import normalized_weights
-
-    print("(d) shared roots alone (E per table): variable projection from ALS at common "
-          "initial roots (no Ipopt)")
-    members = [(t, p.constraints.resolve(t), normalized_weights(t)) for t in tables]
-    lo, hi = default_root_bounds(members[0][0], members[0][1])
-    for m in lags:
-        with threadpool_limits(limits=1, user_api="blas"):
-            t0 = time.perf_counter()
-            R0 = initial_free_roots(members[0][0], m, lo, hi, DEFAULT_GAP)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                Es = [fit_als(d, roots=R0, constraints=c, weighting=W, max_cycles=300,
-                              rtol=1e-10).E for d, c, W in members]
-            pr = refine_shared_roots(members, R0, Es, bounds=(lo, hi), gap=DEFAULT_GAP,
-                                     max_iter=1000)
-            dt = time.perf_counter() - t0
-        ratio = [e / indep.row(m, "independent", x).eps_total
-                 for e, x in zip(pr.eps, tables.machs, strict=True)] if indep else []
-        print(f"  m = {m}: {dt:.1f} s, {pr.steps} steps, roots {np.round(pr.R, 4).tolist()}; "
-              f"eps_t {np.round(pr.eps, 4).tolist()}; against independent "
-              f"{np.round(ratio, 3).tolist()}")
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tables", help="an .npz with M (n,) and Q (n, n_k, n_rows, n_cols)")
-    ap.add_argument("--lags", default="8,12", help="root counts (default 8,12)")
+    ap.add_argument("--lags", default="6,8,10", help="root counts (default 6,8,10)")
     ap.add_argument("--fit-machs", default="0.5,0.6,0.7,0.8,0.9",
                     help="the Mach numbers fitted (default 0.5 ... 0.9)")
-    ap.add_argument("--roots-only", action="store_true", help="also (d)")
+    ap.add_argument("--share", default="E,roots",
+                    help="what the family shares besides the roots (default E,roots)")
+    ap.add_argument("--no-preserving", action="store_true",
+                    help="leave out the fit that keeps every flutter point")
     ap.add_argument("--jobs", type=int, default=1,
                     help="worker processes of (a, b) (default 1: times not shared)")
     args = ap.parse_args()
     lags = [int(x) for x in args.lags.split(",")]
     fit_machs = [float(x) for x in args.fit_machs.split(",")]
     p, tables, check = tables_of(args.tables, fit_machs)
-    res = bench_ab(p, tables, lags, args.jobs)
-    bench_c(p, tables, check, lags, res)
-    if args.roots_only:
-        bench_d(p, tables, lags, res)
+    for share in args.share.split(","):
+        res = bench_ab(p, tables, lags, args.jobs, share)
+        bench_c(p, tables, check, lags, res, share, not args.no_preserving)
 
 
 if __name__ == "__main__":

@@ -721,10 +721,11 @@ def _family_rows(res, m, method, t, machs, check, baselines):
     return rows
 
 
-def _family_task(tables, item, constraints, weighting, fit, check=None, baselines=None):
+def _family_task(tables, item, constraints, weighting, fit, check=None, baselines=None,
+                 share="E"):
     """One task of :func:`compare_family` (module level so that it pickles): ``item`` is
     ``("family", m)`` or ``("independent", m, t)``, or ``("pk", 0, t)`` for the p-k
-    baseline of table t."""
+    baseline of table t; ``share`` that of :func:`~msopt.fit.fit_family`."""
     from .fit import fit_family
 
     kind, m = item[0], item[1]
@@ -739,7 +740,7 @@ def _family_task(tables, item, constraints, weighting, fit, check=None, baseline
         if kind == "family":
             res = fit_family(tables, lags=m, constraints=constraints, weighting=weighting,
                              root_bounds=spec.root_bounds, starts=spec.starts,
-                             seed=spec.seed, settings=spec.nlp_settings())
+                             seed=spec.seed, settings=spec.nlp_settings(), share=share)
             return _family_rows(res, m, kind, None, machs, check, baselines)
         t0 = time.perf_counter()
         res = run_fit(tables[item[2]], spec, constraints=constraints, weighting=weighting)
@@ -758,9 +759,10 @@ def compare_family(
     jobs: int | None = None,
     callback=None,
     flutter: FlutterCheck | None = None,
+    share: str = "E",
 ) -> FamilyComparison:
-    """One family fit (shared roots and E, :func:`msopt.fit.fit_family`) against
-    independent free-root fits of each Mach number's table, per number of roots m.
+    """One family fit (shared roots and E, or roots alone: :func:`msopt.fit.fit_family`)
+    against independent free-root fits of each Mach number's table, per number of roots m.
 
     Parameters
     ----------
@@ -784,6 +786,8 @@ def compare_family(
     flutter : FlutterCheck, optional
         Check each Mach number's state-space flutter against p-k on its table (the same
         structure and sweep at every Mach number; ``flutter.baseline`` is not used).
+    share : {"E", "roots"}
+        What the family's Mach numbers share besides the roots (:func:`~msopt.fit.fit_family`).
 
     Returns
     -------
@@ -798,6 +802,8 @@ def compare_family(
 
     tables, constraints, weighting = family_inputs(tables, constraints, weighting)
     lags = check_lags(lags)
+    if share not in ("E", "roots"):
+        raise ValueError(f"compare_family: share must be 'E' or 'roots', got {share!r}")
     _check_options(lags, ("nlp_free",), None, jobs, flutter, None)
     fit = {k: v for k, v in settings_of(fit).items() if k not in SWEPT}
     spec_for(fit, "nlp")  # bad names or values fail here, before any work
@@ -815,7 +821,7 @@ def compare_family(
                                              for t in range(n)]
     t0 = time.perf_counter()
     rows = run_per_m(_family_task, tables, items,
-                     (constraints, weighting, fit, flutter, tuple(baselines)),
+                     (constraints, weighting, fit, flutter, tuple(baselines), share),
                      executor=executor, jobs=jobs, callback=callback)
     wall = time.perf_counter() - t0
     indep = {(r.m, r.mach): r.eps_total for r in rows if r.method == "independent"}

@@ -41,8 +41,10 @@ from .aero import Structure
 from .approximation import FitResult, finish_result
 from .ase import ASEModel, ase_model
 from .constraints import ConstraintTable
+from .fit._terms import build_term_system
+from .fit.als import _rebalance
 from .fit.family import FamilyFit
-from .fit.varpro import projected_coefficients
+from .fit.varpro import projected_coefficients, refine_lags
 from .flight import FlightCondition
 from .weights import make_weights
 
@@ -105,6 +107,21 @@ def mach_weights(machs, mach: float, *, kind: str = "cubic") -> np.ndarray:
     w = (m - machs[j]) / (machs[j + 1] - machs[j])
     c[j], c[j + 1] = 1.0 - w, w
     return c
+
+
+def _fit_at_roots(data, table, W, R, E):
+    """D, E and (A0, A1, A2) of the fit of ``data`` at the roots R (the variable
+    projection over E from ``E``, D and the coefficients eliminated under the table's
+    constraints), the gauge balanced with the signs nearest those of ``E``."""
+    proj = refine_lags(build_term_system(data, table, W, R), E, max_iter=_REFIT_STEPS)
+    D2, E2 = _rebalance(proj.D, proj.E)
+    sign = np.where((E2 * E).sum(axis=1) < 0, -1.0, 1.0)
+    D2, E2 = D2 * sign, E2 * sign[:, None]
+    return D2, E2, projected_coefficients(data, table, W, R, D2, E2)[:3]
+
+
+# the variable projection's step cap of a model between fitted Mach numbers (E per Mach)
+_REFIT_STEPS = 300
 
 
 @dataclass(frozen=True)
@@ -317,8 +334,8 @@ class ModelFamily:
         D, E = mix("D"), mix("E")
         if all(np.array_equal(f.E, f0.E) for f in fits):
             A = (mix("A0"), mix("A1"), mix("A2"))
-        else:  # E per Mach number: the coefficients that meet this table's constraints
-            A = projected_coefficients(data, table, W, f0.R, D, E)[:3]
+        else:  # E per Mach number: the fit of this table at the family's roots
+            D, E, A = _fit_at_roots(data, table, W, f0.R, E)
         return finish_result(
             data=data, table=table, W=W, weighting=f0.weighting, A0=A[0], A1=A[1],
             A2=A[2], D=D, E=E, R=f0.R, roots=f0.roots, method="family",

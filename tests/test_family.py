@@ -359,3 +359,68 @@ def test_compare_machs_on_the_command_line(family, tmp_path):
                        "physical weighting is not supported for a family fit")):
         bad = run(*args)
         assert bad.returncode == 2 and msg in bad.stderr, (args, bad.stderr)
+
+
+@pytest.fixture(scope="module")
+def roots_family():
+    p, tabs = section_family()
+    fam = fit_family(tabs, lags=3, constraints=Constraints(kf=0.4, kg=0.4), share="roots")
+    return p, tabs, fam
+
+
+def test_roots_only_at_fixed_roots_is_each_tables_own_fit(family):
+    """Invariant: with the roots fixed nothing couples the Mach numbers of a roots-only
+    family (the block-diagonal stack's blocks off the diagonal are unweighted and fix
+    no D or E), so each is its table's own fit at those roots (fit_nlp on that table
+    alone)."""
+    _, tabs, fam = family
+    cons = Constraints(kf=0.4, kg=0.4)
+    got = fit_family(tabs, roots=fam.roots, free_roots=False, constraints=cons,
+                     share="roots")
+    assert got.success and got.share == "roots"
+    k = np.linspace(0.0, 2.0, 9)
+    for f, t in zip(got.fits, tabs, strict=True):
+        one = fit_nlp(t, roots=fam.roots, constraints=cons)
+        assert f.eps_total == pytest.approx(one.eps_total, rel=1e-6)
+        scale = np.abs(t.Q).max()
+        np.testing.assert_allclose(f.evaluate(k), one.evaluate(k), rtol=0, atol=1e-5 * scale)
+        assert f.max_constraint_violation < 1e-9 * scale
+
+
+def test_roots_only_family_models(roots_family, family):
+    """Shared roots alone on the section family: every Mach number's eps_t at most that
+    of the fit with E shared too (the same problem with fewer unknowns shared, the
+    roots a start of it: asserted with 2 % slack for the other local optimum), one set
+    of lag states; between the fitted Mach numbers D and E are interpolated and the
+    coefficients meet the interpolated table's constraints exactly; the model at a
+    fitted Mach number is that Mach number's; flutter at Mach 0.52 within 0.5 % of
+    p-k on the interpolated table."""
+    p, tabs, fam = roots_family
+    shared_e = family[2]
+    assert fam.success and fam.n_lag_states == 3
+    assert (fam.eps_per_mach <= 1.02 * shared_e.eps_per_mach).all()
+    assert not np.array_equal(fam.fits[0].E, fam.fits[1].E)
+    for f in fam.fits:  # the gauge: balanced per root
+        np.testing.assert_allclose(np.linalg.norm(f.D, axis=0), np.linalg.norm(f.E, axis=1),
+                                   rtol=1e-12)
+    mf = ModelFamily(fam, p.structure)
+    assert mf.approximation(0.45) is fam.fits[1]
+    a = mf.approximation(0.52)
+    assert a.max_constraint_violation < 1e-11 * float(np.abs(a.data.Q).max())
+    V = np.linspace(100.0, 260.0, 9)
+    pk = pk_flutter(tabs.at(0.52), p.structure, rho=p.rho, velocities=V).first()
+    fa = mf.flutter_at(0.52, p.rho, V)
+    assert abs(fa.speed / pk.speed - 1) < 5e-3
+    assert abs(fa.frequency_rad_s / pk.frequency_rad_s - 1) < 5e-3
+
+
+def test_roots_only_save_load_and_bad_inputs(roots_family, tmp_path):
+    _, tabs, fam = roots_family
+    back = FamilyFit.load(fam.save(tmp_path / "family.npz"))
+    assert back.share == "roots" and back.summary() == fam.summary()
+    for a, b in zip(back.fits, fam.fits, strict=True):
+        np.testing.assert_array_equal(a.E, b.E)
+    with pytest.raises(ValueError, match="share must be 'E' .* or 'roots'"):
+        fit_family(tabs, lags=3, share="D")
+    with pytest.raises(ValueError, match="share='roots' takes one start and no extra"):
+        fit_family(tabs, lags=3, share="roots", starts=2)
