@@ -18,6 +18,14 @@ models, with the same states (the lag states ``x_a`` mean the same thing at ever
 number), and it meets every data-match constraint (k = 0, k_f, k_g, the rigid-body
 limits) of the interpolated table exactly.
 
+A family with the roots alone shared (``fit_family(..., share="roots")``: D and E per
+Mach number) has the same states at every Mach number too, but its D and E do not vary
+smoothly with the Mach number (each table's rank-one lag terms are its own), and
+interpolating them gives nothing like the interpolated forces. Its model between fitted
+Mach numbers is instead the fit of the interpolated table at the family's roots: the
+variable projection over E warm-started from the interpolated E, D and A0-A2 eliminated
+under that table's constraints (met exactly), about a second on the transport.
+
 :class:`ModelFamily` gives the approximation and the ASE model (:func:`msopt.ase.ase_model`)
 at any Mach number of the range, a grid of models for export (:class:`ModelGrid`:
 ``.npz``, ``.mat`` with the scheduling parameter ``mach``, python-control
@@ -245,7 +253,7 @@ class ModelFamily:
     Parameters
     ----------
     fit : FamilyFit
-        A family fit (shared roots and E).
+        A family fit (shared roots, and E unless ``share="roots"``).
     structure : Structure
         The structure of every model (the same modes at every Mach number).
     kind : {"cubic", "linear"}
@@ -257,7 +265,7 @@ class ModelFamily:
     TypeError
         ``fit`` not a FamilyFit or ``structure`` not a Structure.
     ValueError
-        A fit whose Mach numbers do not share E and R (not a family), or an unknown
+        A fit whose Mach numbers do not share R (not a family), or an unknown
         ``kind``.
     """
 
@@ -289,8 +297,9 @@ class ModelFamily:
 
     def approximation(self, mach: float) -> FitResult:
         """The approximation at ``mach``: a fitted Mach number's own fit, between them
-        D and A0-A2 interpolated (E, R shared), its errors against the interpolated table
-        (:meth:`msopt.mach.MachTables.at` with the same ``kind``).
+        D and A0-A2 interpolated (E, R shared) or, with E per Mach number, the fit of the
+        interpolated table at the family's roots (module docstring); its errors against
+        the interpolated table (:meth:`msopt.mach.MachTables.at` with the same ``kind``).
 
         Parameters
         ----------

@@ -391,10 +391,11 @@ def test_roots_only_family_models(roots_family, family):
     """Shared roots alone on the section family: every Mach number's eps_t at most that
     of the fit with E shared too (the same problem with fewer unknowns shared, the
     roots a start of it: asserted with 2 % slack for the other local optimum), one set
-    of lag states; between the fitted Mach numbers D and E are interpolated and the
-    coefficients meet the interpolated table's constraints exactly; the model at a
-    fitted Mach number is that Mach number's; flutter at Mach 0.52 within 0.5 % of
-    p-k on the interpolated table."""
+    of lag states; between the fitted Mach numbers the model is the fit of the
+    interpolated table at the family's roots, which meets that table's constraints
+    exactly and errs against it no more than the fitted Mach numbers' fits err against
+    theirs (a smooth family); the model at a fitted Mach number is that Mach number's;
+    flutter at Mach 0.52 within 0.5 % of p-k on the interpolated table."""
     p, tabs, fam = roots_family
     shared_e = family[2]
     assert fam.success and fam.n_lag_states == 3
@@ -407,6 +408,7 @@ def test_roots_only_family_models(roots_family, family):
     assert mf.approximation(0.45) is fam.fits[1]
     a = mf.approximation(0.52)
     assert a.max_constraint_violation < 1e-11 * float(np.abs(a.data.Q).max())
+    assert a.eps_total <= fam.eps_per_mach[:3].max()
     V = np.linspace(100.0, 260.0, 9)
     pk = pk_flutter(tabs.at(0.52), p.structure, rho=p.rho, velocities=V).first()
     fa = mf.flutter_at(0.52, p.rho, V)
