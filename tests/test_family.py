@@ -426,3 +426,7 @@ def test_roots_only_save_load_and_bad_inputs(roots_family, tmp_path):
         fit_family(tabs, lags=3, share="D")
     with pytest.raises(ValueError, match="share='roots' takes one start and no extra"):
         fit_family(tabs, lags=3, share="roots", starts=2)
+    from msopt.compare import compare_family
+
+    with pytest.raises(ValueError, match="compare_family: share must be 'E' or 'roots'"):
+        compare_family(tabs, lags=(3,), share="D")
