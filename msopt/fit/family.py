@@ -468,8 +468,12 @@ def _fit_roots_only(members, ctabs, Ws, names, options):
     warm = finish_result(data=stack, table=table, W=W, weighting="user", A0=A0, A1=A1,
                          A2=A2, D=Ds, E=Es, R=R, roots=R, method="vp", history=[],
                          success=True, message="", nit=0, time_s=0.0)
+    # the projection on the stack only checks the shared-root projection's optimum (its
+    # steps cost n_mach^2 blocks, not n_mach): Ipopt starts from there as from
+    # an optimum if no step lowers eps_t
+    stacked = replace(settings, varpro_max_iter=min(settings.varpro_max_iter, 2))
     res = fit_nlp(stack, roots=R, constraints=table, weighting=W, free_roots=free,
-                  root_bounds=options["root_bounds"], warm_start=warm, settings=settings,
+                  root_bounds=options["root_bounds"], warm_start=warm, settings=stacked,
                   callback=options["callback"])
     return stack, res
 
