@@ -26,9 +26,11 @@ refined by the variable projection over the shared roots and every table's E
 (:func:`~msopt.fit.varpro.refine_shared_roots`), and Ipopt confirms it on one CasADi NLP,
 that of the block-diagonal stack ``blockdiag(Q_M1, Q_M2, ...)`` (its blocks off the
 diagonal unweighted and unconstrained in D and E). The models still have the same states
-(the lag states of the same roots), with E interpolated too (:mod:`msopt.family`). On the
-transport at m = 8 it errs 0.98-1.24 times as much as independent fits against 1.08-1.98
-with E shared (README, "Tables at several Mach numbers").
+(the lag states of the same roots); between Mach numbers the model is the fit of the
+interpolated table at those roots (:mod:`msopt.family`). On the transport it errs
+1.00-1.07, 0.98-1.24 and 1.00-1.09 times as much as independent fits at m = 6, 8 and 10,
+against 1.01-1.26, 1.08-1.98 and 1.13-1.94 with E shared, at 13-20 times their time
+(README, "Tables at several Mach numbers"), so E stays shared by default.
 """
 
 from __future__ import annotations
@@ -451,16 +453,11 @@ def _fit_roots_only(members, ctabs, Ws, names, options):
                for d, c, W in zip(members, ctabs, Ws, strict=True)]
     D, E = [f.D for f in als], [f.E for f in als]
     if settings.varpro_max_iter:
-        if free:
-            pr = refine_shared_roots(list(zip(members, ctabs, Ws, strict=True)), R, E,
-                                     bounds=(lo, hi), gap=gap,
-                                     max_iter=settings.varpro_max_iter)
-            D, E, R = pr.D, pr.E, _on_gap(pr.R, lo, gap)
-        else:
-            proj = [refine_lags(build_term_system(d, c, W, R), e,
-                                max_iter=settings.varpro_max_iter)
-                    for d, c, W, e in zip(members, ctabs, Ws, E, strict=True)]
-            D, E = [x.D for x in proj], [x.E for x in proj]
+        try:
+            D, E, R = _projected(members, ctabs, Ws, R, E, (lo, hi, gap) if free else None,
+                                 settings.varpro_max_iter)
+        except ValueError:  # the projection cannot start: Ipopt from the ALS fits
+            pass
     pairs = [_rebalance(d, e) for d, e in zip(D, E, strict=True)]
     stack, table, W = block_diagonal(members, ctabs, Ws, names)
     Ds, Es = np.concatenate([d for d, _ in pairs]), np.concatenate([e for _, e in pairs], 1)
@@ -476,6 +473,18 @@ def _fit_roots_only(members, ctabs, Ws, names, options):
                   root_bounds=options["root_bounds"], warm_start=warm, settings=stacked,
                   callback=options["callback"])
     return stack, res
+
+
+def _projected(members, ctabs, Ws, R, E, free, max_iter: int):
+    """D, E and R of the variable projection from the ALS fits: over the shared roots and
+    every table's E with ``free = (lo, hi, gap)``, else over each table's E at R."""
+    if free is not None:
+        pr = refine_shared_roots(list(zip(members, ctabs, Ws, strict=True)), R, E,
+                                 bounds=free[:2], gap=free[2], max_iter=max_iter)
+        return pr.D, pr.E, _on_gap(pr.R, free[0], free[2])
+    proj = [refine_lags(build_term_system(d, c, W, R), e, max_iter=max_iter)
+            for d, c, W, e in zip(members, ctabs, Ws, E, strict=True)]
+    return [x.D for x in proj], [x.E for x in proj], R
 
 
 def _on_gap(R: np.ndarray, lo: float, gap: float) -> np.ndarray:
