@@ -29,7 +29,7 @@ diagonal unweighted and unconstrained in D and E). The models still have the sam
 (the lag states of the same roots); between Mach numbers the model is the fit of the
 interpolated table at those roots (:mod:`msopt.family`). On the transport it errs
 1.00-1.07, 0.98-1.24 and 1.00-1.09 times as much as independent fits at m = 6, 8 and 10,
-against 1.01-1.26, 1.08-1.98 and 1.13-1.94 with E shared, at 13-20 times their time
+against 1.01-1.26, 1.08-1.98 and 1.13-1.94 with E shared, at 6-20 times their time
 (README, "Tables at several Mach numbers"), so E stays shared by default.
 """
 
