@@ -18,6 +18,14 @@ models, with the same states (the lag states ``x_a`` mean the same thing at ever
 number), and it meets every data-match constraint (k = 0, k_f, k_g, the rigid-body
 limits) of the interpolated table exactly.
 
+A family with the roots alone shared (``fit_family(..., share="roots")``: D and E per
+Mach number) has the same states at every Mach number too, but its D and E do not vary
+smoothly with the Mach number (each table's rank-one lag terms are its own), and
+interpolating them gives nothing like the interpolated forces. Its model between fitted
+Mach numbers is instead the fit of the interpolated table at the family's roots: the
+variable projection over E warm-started from the interpolated E, D and A0-A2 eliminated
+under that table's constraints (met exactly), about a second on the transport.
+
 :class:`ModelFamily` gives the approximation and the ASE model (:func:`msopt.ase.ase_model`)
 at any Mach number of the range, a grid of models for export (:class:`ModelGrid`:
 ``.npz``, ``.mat`` with the scheduling parameter ``mach``, python-control
@@ -41,7 +49,11 @@ from .aero import Structure
 from .approximation import FitResult, finish_result
 from .ase import ASEModel, ase_model
 from .constraints import ConstraintTable
+from .fit._terms import build_term_system
+from .fit.als import _rebalance
 from .fit.family import FamilyFit
+from .fit.lags import LagBasis
+from .fit.varpro import projected_coefficients, refine_lags
 from .flight import FlightCondition
 from .weights import make_weights
 
@@ -104,6 +116,22 @@ def mach_weights(machs, mach: float, *, kind: str = "cubic") -> np.ndarray:
     w = (m - machs[j]) / (machs[j + 1] - machs[j])
     c[j], c[j + 1] = 1.0 - w, w
     return c
+
+
+def _fit_at_roots(data, table, W, R, E):
+    """D, E and (A0, A1, A2) of the fit of ``data`` at the roots R (or the lag functions
+    of chained roots, :class:`~msopt.fit.lags.LagBasis`; the variable
+    projection over E from ``E``, D and the coefficients eliminated under the table's
+    constraints), the gauge balanced with the signs nearest those of ``E``."""
+    proj = refine_lags(build_term_system(data, table, W, R), E, max_iter=_REFIT_STEPS)
+    D2, E2 = _rebalance(proj.D, proj.E)
+    sign = np.where((E2 * E).sum(axis=1) < 0, -1.0, 1.0)
+    D2, E2 = D2 * sign, E2 * sign[:, None]
+    return D2, E2, projected_coefficients(data, table, W, R, D2, E2)[:3]
+
+
+# the variable projection's step cap of a model between fitted Mach numbers (E per Mach)
+_REFIT_STEPS = 300
 
 
 @dataclass(frozen=True)
@@ -227,7 +255,7 @@ class ModelFamily:
     Parameters
     ----------
     fit : FamilyFit
-        A family fit (shared roots and E).
+        A family fit (shared roots, and E unless ``share="roots"``).
     structure : Structure
         The structure of every model (the same modes at every Mach number).
     kind : {"cubic", "linear"}
@@ -239,7 +267,7 @@ class ModelFamily:
     TypeError
         ``fit`` not a FamilyFit or ``structure`` not a Structure.
     ValueError
-        A fit whose Mach numbers do not share E and R (not a family), or an unknown
+        A fit whose Mach numbers do not share R (not a family), or an unknown
         ``kind``.
     """
 
@@ -260,10 +288,10 @@ class ModelFamily:
         f0 = self.fit.fits[0]
         for mach, f in zip(self.fit.machs, self.fit.fits, strict=True):
             if not (np.array_equal(f.lag_matrix(), f0.lag_matrix())
-                    and np.array_equal(f.E, f0.E)):
-                raise ValueError(f"ModelFamily: the fit at Mach {mach:g} has other roots or "
-                                 f"another E than the one at Mach {self.fit.machs[0]:g}: "
-                                 f"not a family with shared lag states")
+                    and np.shape(f.E) == np.shape(f0.E)):
+                raise ValueError(f"ModelFamily: the fit at Mach {mach:g} has other roots "
+                                 f"than the one at Mach {self.fit.machs[0]:g}: not a family "
+                                 f"with shared lag states")
 
     @property
     def machs(self) -> np.ndarray:
@@ -272,8 +300,9 @@ class ModelFamily:
 
     def approximation(self, mach: float) -> FitResult:
         """The approximation at ``mach``: a fitted Mach number's own fit, between them
-        D and A0-A2 interpolated (E, R shared), its errors against the interpolated table
-        (:meth:`msopt.mach.MachTables.at` with the same ``kind``).
+        D and A0-A2 interpolated (E, R shared) or, with E per Mach number, the fit of the
+        interpolated table at the family's roots (module docstring); its errors against
+        the interpolated table (:meth:`msopt.mach.MachTables.at` with the same ``kind``).
 
         Parameters
         ----------
@@ -314,9 +343,16 @@ class ModelFamily:
                                 kg_index=t0.kg_index, a2_zero=t0.a2_zero,
                                 rigid_change=t0.rigid_change, **targets)
         W = make_weights(data, f0.weighting)[0]  # the family's weighting, of this table
+        D, E = mix("D"), mix("E")
+        if all(np.array_equal(f.E, f0.E) for f in fits):
+            A = (mix("A0"), mix("A1"), mix("A2"))
+        else:  # E per Mach number: the fit of this table at the family's roots
+            ch = f0.get("chained")
+            roots = LagBasis(f0.R, ch) if ch is not None and np.any(ch) else f0.R
+            D, E, A = _fit_at_roots(data, table, W, roots, E)
         return finish_result(
-            data=data, table=table, W=W, weighting=f0.weighting, A0=mix("A0"), A1=mix("A1"),
-            A2=mix("A2"), D=mix("D"), E=f0.E, R=f0.R, roots=f0.roots, method="family",
+            data=data, table=table, W=W, weighting=f0.weighting, A0=A[0], A1=A[1],
+            A2=A[2], D=D, E=E, R=f0.R, roots=f0.roots, method="family",
             chained=f0.get("chained"),
             history=[], success=bool(self.fit.success),
             message=f"interpolated ({self.kind}) between the fitted Mach numbers "
