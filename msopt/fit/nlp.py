@@ -43,6 +43,7 @@ from .._options import boolean, integer, real_number
 from ..aero import AeroData
 from ..approximation import FitResult, SolverStats, StartRecord, finish_result
 from ..constraints import ConstraintTable
+from . import _memo
 from ._common import default_roots, pick_roots, prepare, single_threaded
 from ._rowcon import RowConstraints
 from ._terms import build_term_system, coefficient_basis, lag_basis, lag_basis_derivative
@@ -962,10 +963,18 @@ def _warm_start_of(problem: _Problem, roots, warm_start):
         if ws.method == "roger" or not same:
             raise ValueError("warm_start must be a minimum-state fit with the same roots")
         return ws
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return fit_als(p.data, roots=roots, constraints=p.table, weighting=p.W,
-                       max_cycles=p.settings.warm_start_cycles, rtol=1e-10)
+    cycles = p.settings.warm_start_cycles
+
+    def als():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return fit_als(p.data, roots=roots, constraints=p.table, weighting=p.W,
+                           max_cycles=cycles, rtol=1e-10)
+
+    # the same warm start as an earlier fit of this table (e.g. the free fit before a
+    # preserving one in a sweep) is taken from it
+    k = _memo.key(p.data.k, p.data.Q, p.table, p.W, np.asarray(roots, dtype=float), cycles)
+    return _memo.recall("als warm start", k, als)
 
 
 def _solve_start(problem: _Problem, builder: _Builder, linear, index: int, roots,
@@ -1159,6 +1168,13 @@ def _projected(data, table, W, ws, max_iter, free=None, linear=None):
     Ipopt is started as from one)."""
     if linear is not None:
         return _projected_constrained(data, table, W, ws, max_iter, free, linear)
+    k = _memo.key(data.k, data.Q, table, W, ws.D, ws.E, ws.R, ws.eps_total, max_iter, free)
+    return _memo.recall("projection", k,
+                        lambda: _projected_free(data, table, W, ws, max_iter, free))
+
+
+def _projected_free(data, table, W, ws, max_iter, free):
+    """:func:`_projected` without extra constraints."""
     R = ws.R
     try:
         if free is None:
