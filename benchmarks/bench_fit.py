@@ -34,6 +34,8 @@ import warnings
 
 import numpy as np
 
+from msopt.fit import _memo  # the fits' memory of warm starts (cleared between timed fits)
+
 
 def synthetic(n_s, n_c, n_g, n_k, m_true, seed=0, hinge=False):
     """A table from a random stable minimum-state model with m_true roots, plus 1 % noise."""
@@ -81,6 +83,7 @@ def bench_b():
     print("(b) NLP with free roots, HA145B (normalized, k0 / kf = kg = 1), one start")
     print(f"{'m':>3} {'eps_t':>9} {'status':>22} {'Ipopt it':>9} {'wall s':>7}")
     for m in (4, 6, 8):
+        _memo.clear()  # a fresh fit: nothing remembered from an earlier one
         t = time.perf_counter()
         r = fit_nlp(p.aero, lags=m, constraints=p.constraints, free_roots=True)
         print(f"{m:3d} {r.eps_total:9.5f} {r.solver_status:>22} {r.nit:9d} "
@@ -144,6 +147,7 @@ def bench_d():
             warnings.simplefilter("ignore")
             vf.vector_fit(n_poles_real=3, n_poles_cmplx=0, fit_proportional=True)
         t_vf.append(time.perf_counter() - t)
+        _memo.clear()  # each repetition a fresh fit
         t = time.perf_counter()
         r = fit_nlp(d, lags=8, constraints=p.constraints, free_roots=True)
         t_ms.append(time.perf_counter() - t)
@@ -172,6 +176,7 @@ def bench_e():
         for vp in (1000, 0):
             eps = {}
             for m in (8, 12):
+                _memo.clear()
                 t = time.perf_counter()
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)
@@ -223,9 +228,11 @@ def bench_g():
     from msopt.flutter import compare_flutter, pk_flutter, statespace_flutter
 
     print("(g) preserve-flutter (all crossings) against free fits, free roots, one start")
+    print("    keep: after the free fit of the same m (its ALS warm start and projection\n"
+          "    taken over, as in msopt compare); alone: the preserving fit by itself")
     print(f"{'problem':>10} {'m':>3} {'points':>6} {'free s':>7} {'keep s':>7} {'ratio':>6} "
-          f"{'eps free':>9} {'eps keep':>9} {'ratio':>6} {'status':>16} {'stable':>6} "
-          f"{'ss-pk %':>9}")
+          f"{'alone s':>7} {'ratio':>6} {'eps free':>9} {'eps keep':>9} {'ratio':>6} "
+          f"{'status':>16} {'stable':>6} {'ss-pk %':>9}")
     for name, m in (("ha145b", 6), ("fighter", 12), ("transport", 8), ("transport", 12)):
         p = problems.load(name)
         pk = pk_flutter(p.aero, p.structure, p.rho, p.velocities)
@@ -233,16 +240,24 @@ def bench_g():
         kw = dict(lags=m, constraints=p.constraints, free_roots=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
+            _memo.clear()  # the preserving fit alone, nothing remembered
+            t = time.perf_counter()
+            alone = fit_nlp(p.aero, **kw, extra=keep)
+            t_alone = time.perf_counter() - t
+            _memo.clear()
             t = time.perf_counter()
             free = fit_nlp(p.aero, **kw)
             t_free = time.perf_counter() - t
-            t = time.perf_counter()
+            t = time.perf_counter()  # after the free fit, as in a sweep: its warm start kept
             fit = fit_nlp(p.aero, **kw, extra=keep)
             t_keep = time.perf_counter() - t
             ss = statespace_flutter(fit, p.structure, rho=p.rho, velocities=p.velocities)
+        if alone.eps_total != fit.eps_total:
+            raise RuntimeError("the preserving fit depends on the fits before it")
         e = compare_flutter(ss.first(), pk.first())
         print(f"{name:>10} {m:3d} {len(keep):6d} {t_free:7.2f} {t_keep:7.2f} "
-              f"{t_keep / t_free:6.2f} {free.eps_total:9.5f} {fit.eps_total:9.5f} "
+              f"{t_keep / t_free:6.2f} {t_alone:7.2f} {t_alone / t_free:6.2f} "
+              f"{free.eps_total:9.5f} {fit.eps_total:9.5f} "
               f"{fit.eps_total / free.eps_total:6.3f} {fit.solver_status:>16} "
               f"{'yes' if not ss.unstable_at_start else 'no':>6} {e.speed_pct:+9.1e}")
 

@@ -431,8 +431,11 @@ def _pk_matrix(Minv, B, K, q, b, V, QR, QIk):
     n = K.shape[0]
     Bt = B - q * b / V * QIk
     Kt = K - q * QR
-    return np.block([[np.zeros((n, n)), np.eye(n)],
-                     [-Minv @ Kt, -Minv @ Bt]])
+    A = np.zeros((2 * n, 2 * n), dtype=np.result_type(Minv, Kt, Bt))
+    A[np.arange(n), n + np.arange(n)] = 1.0
+    A[n:, :n] = -Minv @ Kt
+    A[n:, n:] = -Minv @ Bt
+    return A
 
 
 def _upper_half(lam, vec, n, omega_low):

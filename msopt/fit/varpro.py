@@ -167,7 +167,8 @@ def _diagonal_normal_equations(s: _FreeDiag, Psi, T, E, PtP=None):
     jj = np.arange(n_c)
     EE = UtU[:n_e, :n_e].reshape(m, n_c, m, n_c)
     PtP = PtP if PtP is not None else PsiT @ Psi
-    EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
+    DD = D[:, :, None] * D[:, None, :]  # (n_r, m, m)
+    EE[:, jj, :, jj] = np.einsum("ipq,ijpq->jpq", DD, PtP)
     rT = (PsiT @ r[..., None])[..., 0]  # (n_r, n_c, m)
     g = -np.einsum("ip,ijp->pj", D, rT).ravel()
     Rinv = np.linalg.inv(s.Rr)
@@ -178,16 +179,19 @@ def _diagonal_normal_equations(s: _FreeDiag, Psi, T, E, PtP=None):
         EE[p] += (rTp[p] @ Y[:, p].reshape(n_r, m * n_c)).reshape(n_c, m, n_c)
     if T is not None:
         TT = T.swapaxes(2, 3)
-        Ku = np.einsum("ijpq,pj,ip->iqp", TT @ Q4, E, D).reshape(n_r * m, m)
+        DE = D[:, None, :] * E.T[None, :, :]  # (n_r, n_c, m): D_ip E_pj
+        Ku = np.einsum("ijpq,ijp->iqp", TT @ Q4, DE).reshape(n_r * m, m)
         K = np.hstack([K, Ku])
-        UtU[:n_e, n_e:] = np.einsum("ip,iq,qj,ijpq->pjq", D, D, E, PsiT @ T).reshape(n_e, m)
+        UtU[:n_e, n_e:] = (np.einsum("ipq,ijpq->pjq", DD, PsiT @ T)
+                           * E.T[None, :, :]).reshape(n_e, m)
         UtU[n_e:, :n_e] = UtU[:n_e, n_e:].T
-        UtU[n_e:, n_e:] = np.einsum("ip,iq,pj,qj,ijpq->pq", D, D, E, E, TT @ T)
+        UtU[n_e:, n_e:] = np.einsum("ijpq,ijpq->pq", DE[..., :, None] * DE[..., None, :],
+                                    TT @ T)
         Tr = (TT @ r[..., None])[..., 0]
-        gu = -np.einsum("ip,pj,ijp->p", D, E, Tr)
+        gu = -np.einsum("ijp,ijp->p", DE, Tr)
         g = np.concatenate([g, gu])
         su = np.einsum("pj,ijp->ip", E, Tr)  # S for the roots: one entry per row and root
-        X = np.einsum("ijp,iq,ipq->pjq", rT, su, Gi).reshape(n_e, m)
+        X = np.einsum("ijp,ipq->pjq", rT, su[:, None, :] * Gi).reshape(n_e, m)
         UtU[:n_e, n_e:] += X
         UtU[n_e:, :n_e] += X.T
         UtU[n_e:, n_e:] += np.einsum("ip,iq,ipq->pq", su, su, Gi)
