@@ -95,12 +95,13 @@ class _Normal:
         self.c = np.einsum("ijlp,ijl->ijp", sys.Psi, sys.b)  # (n_r, n_c, m)
 
     def _solve(self, G, h, stacked):
-        w = np.linalg.eigvalsh(G)  # (n, m), ascending: the condition numbers
+        w, V = np.linalg.eigh(G)  # (n, m), (n, m, m); ascending eigenvalues
         top = np.maximum(w[:, -1], 1e-300)
         ok = w[:, 0] > top / self.COND_MAX
         x = np.empty(h.shape)
-        if ok.any():  # well conditioned and positive definite: LU solves suffice
-            x[ok] = np.linalg.solve(G[ok], h[ok][..., None])[..., 0]
+        if ok.any():
+            y = np.einsum("tqp,tq->tp", V[ok], h[ok]) / w[ok]
+            x[ok] = np.einsum("tpq,tq->tp", V[ok], y)
         for t in np.flatnonzero(~ok):
             A, b = stacked(t)
             x[t] = np.linalg.lstsq(A, b, rcond=None)[0]

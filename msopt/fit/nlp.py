@@ -104,12 +104,6 @@ _WARM_OPTIONS = {"bound_push": 1e-9, "bound_frac": 1e-9, "slack_bound_push": 1e-
 # at almost the same k, whose line search then cuts every step) the projected point is
 # kept and the fit says why
 WARM_MAX_ITER = 60
-# the projection continued into linear extra constraints stops once a step lowers eps_t^2
-# by less than this (relative): its last steps crawl (a linear rate, gain ratios well
-# below 1) where Ipopt's exact Newton steps finish in a few iterations (HA145B m = 6
-# preserving both flutter points: 135 steps at 1e-10, 4 Ipopt iterations; about 70 at
-# 1e-7, 6 iterations; the same eps_t to 1e-9)
-CONTINUATION_RTOL = 1e-7
 
 
 def _lin(mask: np.ndarray) -> list[int]:
@@ -1231,12 +1225,11 @@ def _constrained_from(data, table, W, R, E, free, rc, max_iter, rounds=8):
         try:
             if free is None:
                 D, E, R, eps, steps, _ = refine_lags(build_term_system(data, table, W, R), E,
-                                                     max_iter=max_iter, constraints=rc,
-                                                     rtol=CONTINUATION_RTOL)
+                                                     max_iter=max_iter, constraints=rc)
             else:
                 D, E, R, eps, steps, _ = refine_lags_and_roots(
                     data, table, W, R, E, bounds=free[:2], gap=free[2], max_iter=max_iter,
-                    constraints=rc, rtol=CONTINUATION_RTOL)
+                    constraints=rc)
         except ValueError:
             return None
         steps_all += steps
