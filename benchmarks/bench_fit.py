@@ -17,8 +17,11 @@
     0.001) against the same with normalized weights: build times, status, flutter errors;
 (g) flutter-preserving fits (every p-k crossing of the problem's sweep kept) against the
     free fit of the same m, the same run: HA145B m = 6, fighter m = 12, transport m = 8
-    and 12 (targets: time ratio <= 2, eps_t ratio <= 1.15); the preserving fit's model
-    stable at the first speed and its state-space flutter against p-k.
+    and 12 (targets: time ratio <= 2, eps_t ratio <= 1.15), the preserving fit both after
+    the free fit (as in ``msopt compare``: it takes over the free fit's ALS warm start and
+    projection, ``msopt.fit._memo``) and alone; the preserving fit's model stable at the
+    first speed and its state-space flutter against p-k.
+Each timed fit starts with nothing remembered from an earlier one (``_memo.clear()``).
 
 Run: ``python benchmarks/bench_fit.py [a|b|c|d|e|f|g ...]`` (all by default).
 """

@@ -19,6 +19,8 @@ from collections import OrderedDict
 
 import numpy as np
 
+__all__ = ["key", "recall", "clear"]
+
 SIZE = 8  # results kept (oldest dropped first)
 
 _store: OrderedDict = OrderedDict()
@@ -46,7 +48,19 @@ def _feed(h, value) -> None:
 
 
 def key(*parts) -> bytes:
-    """The digest of ``parts`` (arrays, dataclasses of arrays, sequences, scalars)."""
+    """The digest of the inputs of a stage.
+
+    Parameters
+    ----------
+    *parts
+        Arrays (by dtype, shape and bytes), dataclasses (field by field), tuples and
+        lists (item by item), anything else by its ``repr``.
+
+    Returns
+    -------
+    bytes
+        A 20-byte BLAKE2b digest: equal inputs give equal keys.
+    """
     h = hashlib.blake2b(digest_size=20)
     for p in parts:
         _feed(h, p)
@@ -54,7 +68,24 @@ def key(*parts) -> bytes:
 
 
 def recall(stage: str, k: bytes, compute):
-    """The stored result of ``stage`` under key ``k``, else ``compute()`` (stored)."""
+    """The stored result of a stage for these inputs, else a new one (then stored).
+
+    Parameters
+    ----------
+    stage : str
+        The stage's name (results of different stages never mix).
+    k : bytes
+        The digest of the stage's inputs (:func:`key`).
+    compute : callable
+        Called without arguments when nothing is stored under ``(stage, k)``; its
+        result is stored and returned.
+
+    Returns
+    -------
+    object
+        The stored or new result (the same object for every call with the same key:
+        callers must not change it).
+    """
     full = (stage, k)
     if full in _store:
         _store.move_to_end(full)
@@ -67,5 +98,5 @@ def recall(stage: str, k: bytes, compute):
 
 
 def clear() -> None:
-    """Forget every stored result."""
+    """Forget every stored result (e.g. to time a fit from scratch)."""
     _store.clear()
