@@ -167,7 +167,8 @@ def _diagonal_normal_equations(s: _FreeDiag, Psi, T, E, PtP=None):
     jj = np.arange(n_c)
     EE = UtU[:n_e, :n_e].reshape(m, n_c, m, n_c)
     PtP = PtP if PtP is not None else PsiT @ Psi
-    EE[:, jj, :, jj] = np.einsum("ip,iq,ijpq->jpq", D, D, PtP)
+    DD = D[:, :, None] * D[:, None, :]  # (n_r, m, m)
+    EE[:, jj, :, jj] = np.einsum("ipq,ijpq->jpq", DD, PtP)
     rT = (PsiT @ r[..., None])[..., 0]  # (n_r, n_c, m)
     g = -np.einsum("ip,ijp->pj", D, rT).ravel()
     Rinv = np.linalg.inv(s.Rr)
@@ -178,16 +179,19 @@ def _diagonal_normal_equations(s: _FreeDiag, Psi, T, E, PtP=None):
         EE[p] += (rTp[p] @ Y[:, p].reshape(n_r, m * n_c)).reshape(n_c, m, n_c)
     if T is not None:
         TT = T.swapaxes(2, 3)
-        Ku = np.einsum("ijpq,pj,ip->iqp", TT @ Q4, E, D).reshape(n_r * m, m)
+        DE = D[:, None, :] * E.T[None, :, :]  # (n_r, n_c, m): D_ip E_pj
+        Ku = np.einsum("ijpq,ijp->iqp", TT @ Q4, DE).reshape(n_r * m, m)
         K = np.hstack([K, Ku])
-        UtU[:n_e, n_e:] = np.einsum("ip,iq,qj,ijpq->pjq", D, D, E, PsiT @ T).reshape(n_e, m)
+        UtU[:n_e, n_e:] = (np.einsum("ipq,ijpq->pjq", DD, PsiT @ T)
+                           * E.T[None, :, :]).reshape(n_e, m)
         UtU[n_e:, :n_e] = UtU[:n_e, n_e:].T
-        UtU[n_e:, n_e:] = np.einsum("ip,iq,pj,qj,ijpq->pq", D, D, E, E, TT @ T)
+        UtU[n_e:, n_e:] = np.einsum("ijpq,ijpq->pq", DE[..., :, None] * DE[..., None, :],
+                                    TT @ T)
         Tr = (TT @ r[..., None])[..., 0]
-        gu = -np.einsum("ip,pj,ijp->p", D, E, Tr)
+        gu = -np.einsum("ijp,ijp->p", DE, Tr)
         g = np.concatenate([g, gu])
         su = np.einsum("pj,ijp->ip", E, Tr)  # S for the roots: one entry per row and root
-        X = np.einsum("ijp,iq,ipq->pjq", rT, su, Gi).reshape(n_e, m)
+        X = np.einsum("ijp,ipq->pjq", rT, su[:, None, :] * Gi).reshape(n_e, m)
         UtU[:n_e, n_e:] += X
         UtU[n_e:, :n_e] += X.T
         UtU[n_e:, n_e:] += np.einsum("ip,iq,ipq->pq", su, su, Gi)
@@ -288,6 +292,36 @@ def _qp_step(cf, g, C, tight, active):
     return x, active
 
 
+# a step whose gain ratio exceeds this is too short along its own line (the Gauss-Newton
+# curvature there is well above the true one, e.g. at a large residual): see _longer_step
+_RHO_LONG = 1.5
+_LONGEST = 20.0
+
+
+def _longer_step(problem, rs, E, u, x, g, f, new, E_new, u_new):
+    """The accepted step ``x`` (to ``new``) lengthened to the minimum of the parabola through
+    the squared error along its line: the value ``f`` and slope ``2 g^T x`` at the start
+    and the value at the step, ``t = -g^T x / (f_1 - f - 2 g^T x)`` times the step (at most
+    ``_LONGEST``), kept only where it lowers the error further.
+
+    Where the residual's own curvature cancels much of the Gauss-Newton one (a gain
+    ratio near 2) the Levenberg-Marquardt iteration converges linearly at a slow rate
+    even undamped; the longer step restores the Newton step along the line."""
+    gx = float(g @ x)
+    a = new.f - f - 2.0 * gx
+    if not (a > 0 and gx < 0):
+        return new, E_new, u_new
+    t = min(-gx / a, _LONGEST)
+    if t <= 1.0:
+        return new, E_new, u_new
+    E_t = E + t * x[: E.size].reshape(E.shape)
+    u_t = u if rs is None else rs.project(u + t * x[E.size:])
+    far = problem.evaluate(u_t, E_t)
+    if far is not None and far.f < new.f:
+        return far, E_t, u_t
+    return new, E_new, u_new
+
+
 def _levenberg_marquardt(problem, E, u, rs, max_iter, rtol):
     """Levenberg-Marquardt on the projected problem over E (and u, the root parameters,
     when ``rs`` is a :class:`_RootSet`); damping by the gain ratio (Nielsen 1999).
@@ -327,6 +361,8 @@ def _levenberg_marquardt(problem, E, u, rs, max_iter, rtol):
             nu *= 2.0
             if lam > 1e12:
                 return cur, E, u, steps
+        if rho > _RHO_LONG:  # the step undershoots along its line: try a longer one
+            new, E_new, u_new = _longer_step(problem, rs, E, u, x, g, f, new, E_new, u_new)
         gain = (f - new.f) / f
         u = u_new
         # E's rows (per chain) to unit RMS norm, D rescaled: the same products
