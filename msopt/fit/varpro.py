@@ -292,35 +292,6 @@ def _qp_step(cf, g, C, tight, active):
     return x, active
 
 
-# a step whose gain ratio exceeds this is too short along its own line (the Gauss-Newton
-# curvature there is well above the true one, e.g. at a large residual): see _longer_step
-_RHO_LONG = 1.5
-_LONGEST = 20.0
-
-
-def _longer_step(problem, rs, E, u, x, g, f, new, E_new, u_new):
-    """The accepted step ``x`` (to ``new``) lengthened to the minimum of the parabola through
-    the squared error along its line: the value ``f`` and slope ``2 g^T x`` at the start
-    and the value at the step, ``t = -g^T x / (f_1 - f - 2 g^T x)`` times the step (at most
-    ``_LONGEST``), kept only where it lowers the error further.
-
-    Where the residual's own curvature cancels much of the Gauss-Newton one (a gain
-    ratio near 2) the Levenberg-Marquardt iteration converges linearly at a slow rate
-    even undamped; the longer step restores the Newton step along the line."""
-    gx = float(g @ x)
-    a = new.f - f - 2.0 * gx
-    if not (a > 0 and gx < 0):
-        return new, E_new, u_new
-    t = min(-gx / a, _LONGEST)
-    if t <= 1.0:
-        return new, E_new, u_new
-    E_t = E + t * x[: E.size].reshape(E.shape)
-    u_t = u if rs is None else rs.project(u + t * x[E.size:])
-    far = problem.evaluate(u_t, E_t)
-    if far is not None and far.f < new.f:
-        return far, E_t, u_t
-    return new, E_new, u_new
-
 
 def _levenberg_marquardt(problem, E, u, rs, max_iter, rtol):
     """Levenberg-Marquardt on the projected problem over E (and u, the root parameters,
@@ -361,8 +332,6 @@ def _levenberg_marquardt(problem, E, u, rs, max_iter, rtol):
             nu *= 2.0
             if lam > 1e12:
                 return cur, E, u, steps
-        if rho > _RHO_LONG:  # the step undershoots along its line: try a longer one
-            new, E_new, u_new = _longer_step(problem, rs, E, u, x, g, f, new, E_new, u_new)
         gain = (f - new.f) / f
         u = u_new
         # E's rows (per chain) to unit RMS norm, D rescaled: the same products
