@@ -217,6 +217,10 @@ def _compare_parser(sub, common) -> None:
                         ".npz with machs and Q_machs): 'all' or some of their Mach numbers. "
                         "One family fit with shared roots and E against independent "
                         "free-root fits of each table (default --lags 8)")
+    c.add_argument("--share", choices=("E", "roots"), default=None,
+                   help="with --machs: what the family shares, 'E' (roots and E, the "
+                        "default) or 'roots' (roots alone, D and E per Mach number; "
+                        "closer to the independent fits, several times slower)")
 
 
 def _chain_text(roots, first: int, last: int) -> str:
@@ -531,6 +535,8 @@ def _cmd_compare(args) -> int:
 
     if args.machs is not None:
         return _cmd_compare_family(args)
+    if args.share is not None:
+        raise ValueError(f"--share {args.share} applies only to a family fit (--machs)")
     problem = _load(args)
     cons = _constraints(args, problem)
     cs = _section(CompareSection, args, "cmp_")
@@ -713,7 +719,7 @@ def _cmd_compare_family(args) -> int:
     report("fits", 0, 2 * len(lags))
     res = compare_family(
         tables, lags=lags, constraints=cons, weighting=ws.method, fit=settings,
-        jobs=args.jobs, flutter=check,
+        jobs=args.jobs, flutter=check, share=args.share or "E",
         callback=lambda i, n, rows: report(
             "fits", i, n, f"{rows[0].method} m = {rows[0].m}: eps_t " + ", ".join(
                 f"{r.eps_total:.4g}" for r in rows)))
@@ -723,13 +729,14 @@ def _cmd_compare_family(args) -> int:
         out["source"] = str(args.source)
         print(json.dumps(out, indent=2))
         return 0
-    _print_family(args.source, res, lags, check is not None)
+    _print_family(args.source, res, lags, check is not None, args.share or "E")
     return 0
 
 
-def _print_family(source, res, lags, flutter: bool) -> None:
+def _print_family(source, res, lags, flutter: bool, share: str = "E") -> None:
     """The table of ``msopt compare --machs``."""
-    print(f"source {source}; one fit with shared roots and E over Mach "
+    shared = "roots and E" if share == "E" else "roots alone"
+    print(f"source {source}; one fit with shared {shared} over Mach "
           f"{', '.join(f'{m:g}' for m in res.machs)} (family) against each table alone "
           f"(independent); eps_t per Mach number (Eq. 30)")
     head = f"{'m':>3} {'mach':>6} {'independent':>12} {'family':>10} {'ratio':>6}"

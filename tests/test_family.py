@@ -354,7 +354,14 @@ def test_compare_machs_on_the_command_line(family, tmp_path):
     assert len({tuple(rows[("family", m)]["roots"]) for m in out["machs"]}) == 1  # shared
     text = run("--machs", "all", "--lags", "2", "--jobs", "1", "--quiet")
     assert text.returncode == 0 and "family" in text.stdout and "0.45" in text.stdout
-    for args, msg in ((("--machs", "0.3,0.5", "--methods", "als"), "--methods do not apply"),
+    alone = run("--machs", "0.3,0.6", "--lags", "2", "--share", "roots", "--jobs", "1",
+                "--json", "--quiet")
+    assert alone.returncode == 0, alone.stderr
+    rows = {(x["method"], x["mach"]): x for x in json.loads(alone.stdout)["rows"]}
+    # roots alone: the family's models share their roots
+    assert rows[("family", 0.3)]["roots"] == rows[("family", 0.6)]["roots"]
+    for args, msg in ((("--share", "roots"), "applies only to a family fit"),
+                      (("--machs", "0.3,0.5", "--methods", "als"), "--methods do not apply"),
                       (("--machs", "all", "--weighting", "physical", "--weight-velocity", "100"),
                        "physical weighting is not supported for a family fit")):
         bad = run(*args)
