@@ -384,7 +384,8 @@ def root_study_chart(study, *, axes=None):
     """A root study (:func:`msopt.roots.root_study`): eps_t against m for each spacing
     rule and for optimized roots (one start, and the best of the seeded starts with the
     range of the others as a bar), and the optimized roots' magnitudes against m
-    (filled: free, open: on a bound or the minimum gap).
+    (filled: free, open: on a bound or the minimum gap, red diamonds: coalesced or
+    chained, a Jordan block where they are equal).
 
     Parameters
     ----------
@@ -420,11 +421,15 @@ def root_study_chart(study, *, axes=None):
     for r in study.table("optimized"):
         for root, act in zip(r.roots, r.root_activity or ["free"] * len(r.roots),
                              strict=True):
+            if "coalesced" in act or "chained" in act:
+                ax.semilogy(r.m, -root, "D", color="C3", mfc="none", ms=8)
+                continue
             free = act == "free"
             ax.semilogy(r.m, -root, "o", color="C0", mfc="C0" if free else "none")
     ax.set_xlabel("roots m")
     ax.set_ylabel("|r| of the optimized roots")
-    ax.set_title("filled: free; open: on a bound or the minimum gap", fontsize=9)
+    ax.set_title("filled: free; open: on a bound or the minimum gap\n"
+                 "red diamonds: coalesced or chained", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     return fig
