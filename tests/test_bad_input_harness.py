@@ -257,6 +257,11 @@ def _other_cases(cmd: str, action, tmp: Path) -> list:
                     ("out of range", "0.55,0.6", "transport", "0.55"),
                     ("nan", "nan,0.6", "transport", None),
                     ("missing", "all", "typical_section", None))]
+    if dest == "share":
+        return [Case("cli", "unknown", f"{cmd} --share=bogus", "--share",
+                     [cmd, "transport", "--machs=all", "--share=bogus"], "'bogus'"),
+                Case("cli", "conflict", f"{cmd} --share without --machs", "--share",
+                     [cmd, *src, "--share", "roots"], "roots")]
     if dest == "mach_ref":
         return (_values(cmd, flag, [OP4], [
             ("wrong type", "a", "'a'"), ("nan", "nan", "nan"), ("negative", "-1", "-1")],
