@@ -62,6 +62,14 @@ def lag_matrix(roots, chained=None) -> np.ndarray:
     return np.diag(r) + np.diag(c, 1)
 
 
+def _evaluation_r(roots, chained) -> np.ndarray:
+    """R as :func:`evaluate_approximation` takes it: the roots (R diagonal, the closed
+    forms), or the matrix where roots are chained."""
+    if chained is not None and np.any(chained):
+        return lag_matrix(roots, chained)
+    return np.asarray(roots)
+
+
 def evaluate_approximation(A0, A1, A2, D, E, R, k) -> np.ndarray:
     """Evaluate Eq. 18 at ``s_bar = i k``.
 
@@ -441,12 +449,7 @@ class FitResult(OptimizeResult):
         if kk.ndim != 1:
             raise ValueError(f"k must be a scalar or a 1-d array, got shape {kk.shape}")
         return evaluate_approximation(self.A0, self.A1, self.A2, self.D, self.E,
-                                      self._r_for_evaluation(), k)
-
-    def _r_for_evaluation(self) -> np.ndarray:
-        """R as the evaluation needs it: the roots, or the matrix where roots are chained."""
-        ch = self.get("chained")
-        return self.lag_matrix() if ch is not None and np.any(ch) else np.asarray(self.R)
+                                      _evaluation_r(self.R, self.get("chained")), k)
 
     def weighted_magnitudes(self) -> np.ndarray:
         """Eq. 32 for the weights of this fit."""
@@ -665,7 +668,7 @@ def finish_result(
     R = np.asarray(R, dtype=float)
     ch = np.zeros(max(R.size - 1, 0), dtype=bool) if chained is None else \
         np.asarray(chained, dtype=bool).copy()
-    Rm = lag_matrix(R, ch) if ch.any() else R
+    Rm = _evaluation_r(R, ch)
     Qfit = evaluate_approximation(A0, A1, A2, D, E, Rm, data.k)
     err = fit_errors(data, Qfit, W)
     viol = constraint_violations(data, table, Qfit, A2, A0=A0,

@@ -223,6 +223,14 @@ def _compare_parser(sub, common) -> None:
                         "closer to the independent fits, several times slower)")
 
 
+def _print_json(res, source) -> int:
+    """``--json`` of a sweep: its ``to_dict()`` with the source; exit status 0."""
+    out = res.to_dict()
+    out["source"] = str(source)
+    print(json.dumps(out, indent=2))
+    return 0
+
+
 def _chain_text(roots, first: int, last: int) -> str:
     """One chain of roots in words: its roots, and "Jordan block" where they are equal."""
     r = np.asarray(roots)[first:last + 1]
@@ -557,10 +565,7 @@ def _cmd_compare(args) -> int:
     )
     report.close()
     if args.json:
-        out = res.to_dict()
-        out["source"] = str(args.source)
-        print(json.dumps(out, indent=2))
-        return 0
+        return _print_json(res, args.source)
     print(f"source {args.source}; weighting {args.w_method or 'normalized'}; eps_t (lag "
           f"states, time s)")
     print(f"{'m':>3} " + " ".join(f"{m:>26s}" for m in methods))
@@ -725,10 +730,7 @@ def _cmd_compare_family(args) -> int:
                 f"{r.eps_total:.4g}" for r in rows)))
     report.close()
     if args.json:
-        out = res.to_dict()
-        out["source"] = str(args.source)
-        print(json.dumps(out, indent=2))
-        return 0
+        return _print_json(res, args.source)
     _print_family(args.source, res, lags, check is not None, args.share or "E")
     return 0
 
